@@ -1,0 +1,1 @@
+"""The model registry: a committed manifest, and fetched, hash-checked files."""

@@ -1,0 +1,142 @@
+"""Read the committed manifest and locate (and verify) each model's files."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tomllib
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+from pipeline.errors import ModelAssetError
+
+MANIFEST_PATH = Path(__file__).with_name("manifest.toml")
+#: Our own committed weights live beside the manifest: models/<name>/<version>/...
+LOCAL_ROOT = Path(__file__).parent
+KINDS = ("enhancer", "pose", "person-detector", "opensim-model")
+
+
+@dataclass(frozen=True)
+class ModelFile:
+    path: str
+    sha256: str
+    member: str | None = None
+
+
+@dataclass(frozen=True)
+class Source:
+    key: str
+    kind: str
+    requirement: str
+    wheel: str
+    sha256: str
+
+
+@dataclass(frozen=True)
+class ModelEntry:
+    name: str
+    version: str
+    kind: str
+    source: str
+    license: str
+    description: str
+    files: tuple[ModelFile, ...]
+
+    @property
+    def is_local(self) -> bool:
+        return self.source == "local"
+
+    def directory(self) -> Path:
+        root = LOCAL_ROOT if self.is_local else assets_root()
+        return root / self.name / self.version
+
+    def file(self, path: str) -> Path:
+        """Absolute path of one of this model's files; raises if it is not installed."""
+        if path not in {f.path for f in self.files}:
+            raise ModelAssetError(f"model {self.name} has no file {path!r} in the manifest")
+        full = self.directory() / path
+        if not full.is_file():
+            raise ModelAssetError(
+                f"model {self.name} {self.version} is not installed ({full} is missing); "
+                "run `markerflow models fetch`"
+            )
+        return full
+
+    def installed(self) -> bool:
+        return all((self.directory() / f.path).is_file() for f in self.files)
+
+    def verify(self) -> list[str]:
+        """Names of files that are missing or whose sha256 does not match the manifest."""
+        bad = []
+        for f in self.files:
+            full = self.directory() / f.path
+            if not full.is_file() or sha256_of(full) != f.sha256:
+                bad.append(f.path)
+        return bad
+
+
+@dataclass(frozen=True)
+class Registry:
+    models: tuple[ModelEntry, ...]
+    sources: dict[str, Source]
+
+    def get(self, name: str, kind: str | None = None) -> ModelEntry:
+        for m in self.models:
+            if m.name == name and (kind is None or m.kind == kind):
+                return m
+        known = ", ".join(m.name for m in self.models if kind is None or m.kind == kind)
+        what = f"{kind} model" if kind else "model"
+        raise ModelAssetError(f"no {what} named {name!r} in the registry (known: {known})")
+
+    def of_kind(self, kind: str) -> tuple[ModelEntry, ...]:
+        return tuple(m for m in self.models if m.kind == kind)
+
+
+def assets_root() -> Path:
+    """Where fetched files live: $MARKERFLOW_MODELS_DIR, else models/assets in the checkout."""
+    env = os.environ.get("MARKERFLOW_MODELS_DIR")
+    return Path(env) if env else LOCAL_ROOT / "assets"
+
+
+def sha256_of(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def parse_manifest(text: str) -> Registry:
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelAssetError(f"models/manifest.toml is not valid TOML: {exc}") from exc
+    sources = {
+        key: Source(key, s["kind"], s["requirement"], s["wheel"], s["sha256"])
+        for key, s in raw.get("sources", {}).items()
+    }
+    entries = []
+    for m in raw.get("models", []):
+        if m["kind"] not in KINDS:
+            raise ModelAssetError(f"model {m['name']}: kind {m['kind']!r} is not one of {KINDS}")
+        if m["source"] != "local" and m["source"] not in sources:
+            raise ModelAssetError(f"model {m['name']}: unknown source {m['source']!r}")
+        files = tuple(ModelFile(f["path"], f["sha256"], f.get("member")) for f in m["files"])
+        entries.append(
+            ModelEntry(
+                name=m["name"],
+                version=str(m["version"]),
+                kind=m["kind"],
+                source=m["source"],
+                license=m["license"],
+                description=m.get("description", ""),
+                files=files,
+            )
+        )
+    return Registry(tuple(entries), sources)
+
+
+@lru_cache(maxsize=1)
+def load_registry() -> Registry:
+    return parse_manifest(MANIFEST_PATH.read_text())

@@ -1,0 +1,233 @@
+"""Marker enhancement: 20 video keypoints -> 43 anatomical markers (OpenCap contract).
+
+Each registry enhancer has a body model (15 keypoints -> 35 markers) and an arm model
+(7 keypoints -> 8 markers). For each: subtract the hip midpoint, divide by height, append
+height and mass, standardize with the model's mean/std, run ``[1, T, F]``, then undo the
+height and root normalization on the output.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+
+from models.registry import ModelEntry, load_registry
+from pipeline.errors import (
+    InsufficientDataError,
+    MissingKeypointsError,
+    ModelAssetError,
+    SubjectError,
+)
+from pipeline.gaps import fill_short_gaps, find_runs
+from pipeline.markers import (
+    ANATOMICAL_MARKERS,
+    ARM_FEATURES,
+    ARM_RESPONSES,
+    BODY_FEATURES,
+    BODY_RESPONSES,
+    ROOT_PAIR,
+)
+from pipeline.trajectories import MarkerTrajectories
+
+log = logging.getLogger(__name__)
+
+DEFAULT_ENHANCER = "opencap-v0.3"
+HEIGHT_RANGE_M = (0.5, 2.5)
+MASS_RANGE_KG = (10.0, 300.0)
+
+
+@dataclass(frozen=True)
+class EnhancerConfig:
+    model: str = DEFAULT_ENHANCER
+    #: Keypoint gaps up to this long are interpolated (PCHIP) before enhancement.
+    max_gap_s: float = 0.2
+    #: Fewer valid frames than this is refused: an LSTM needs context.
+    min_valid_frames: int = 10
+    #: onnxruntime intra-op threads per session; explicit so worker processes don't oversubscribe.
+    intra_op_threads: int = 1
+
+
+@dataclass(frozen=True)
+class SubModel:
+    """One ONNX sub-model with its feature standardization."""
+
+    features: tuple[str, ...]
+    responses: tuple[str, ...]
+    session: ort.InferenceSession
+    mean: np.ndarray
+    std: np.ndarray
+
+    def run(
+        self, positions: np.ndarray, root: np.ndarray, height_m: float, mass_kg: float
+    ) -> np.ndarray:
+        """``(T, F, 3)`` finite keypoints and ``(T, 1, 3)`` root, metres -> ``(T, R, 3)``."""
+        n_frames = positions.shape[0]
+        rel = ((positions - root) / height_m).reshape(n_frames, -1)
+        extra = np.tile([height_m, mass_kg], (n_frames, 1))
+        x = (np.concatenate([rel, extra], axis=1) - self.mean) / self.std
+        name = self.session.get_inputs()[0].name
+        y = self.session.run(None, {name: x[None].astype(np.float32)})[0][0]
+        expected = (n_frames, 3 * len(self.responses))
+        if y.shape != expected:
+            raise ModelAssetError(f"enhancer returned shape {y.shape}, expected {expected}")
+        return y.reshape(n_frames, len(self.responses), 3).astype(float) * height_m + root
+
+
+@dataclass(frozen=True)
+class Enhancer:
+    name: str
+    version: str
+    body: SubModel
+    arm: SubModel
+
+
+@dataclass(frozen=True)
+class EnhancementResult:
+    """markers: the 43 anatomical markers; NaN on frames that could not be enhanced.
+
+    valid: ``(T,)`` True where every marker was predicted. segments: the ``(start, stop)``
+    runs of frames each sub-model was run on. filled_frames: frames where at least one
+    keypoint was interpolated first.
+    """
+
+    markers: MarkerTrajectories
+    valid: np.ndarray
+    segments: dict[str, list[tuple[int, int]]]
+    filled_frames: np.ndarray
+    model: str
+    version: str
+    config: EnhancerConfig = field(default_factory=EnhancerConfig)
+
+    @property
+    def invalid_frames(self) -> np.ndarray:
+        return np.flatnonzero(~self.valid)
+
+
+def providers() -> list[str]:
+    """CUDA when onnxruntime has it, always with CPU as the fallback."""
+    available = ort.get_available_providers()
+    chosen = [p for p in ("CUDAExecutionProvider",) if p in available]
+    return chosen + ["CPUExecutionProvider"]
+
+
+@lru_cache(maxsize=16)
+def _session(path: str, threads: int) -> ort.InferenceSession:
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(path, sess_options=opts, providers=providers())
+
+
+def _sub_model(
+    entry: ModelEntry,
+    part: str,
+    features: tuple[str, ...],
+    responses: tuple[str, ...],
+    threads: int,
+) -> SubModel:
+    mean = np.load(entry.file(f"{part}/mean.npy"), allow_pickle=False).astype(float)
+    std = np.load(entry.file(f"{part}/std.npy"), allow_pickle=False).astype(float)
+    n_in = 3 * len(features) + 2
+    if mean.shape != (n_in,) or std.shape != (n_in,):
+        raise ModelAssetError(
+            f"{entry.name}/{part}: mean/std must have {n_in} values, got {mean.shape}/{std.shape}"
+        )
+    session = _session(str(Path(entry.file(f"{part}/model.onnx"))), threads)
+    return SubModel(features, responses, session, mean, std)
+
+
+def load_enhancer(name: str = DEFAULT_ENHANCER, intra_op_threads: int = 1) -> Enhancer:
+    """Load a registry enhancer; ONNX sessions are cached per process."""
+    entry = load_registry().get(name, kind="enhancer")
+    return Enhancer(
+        name=entry.name,
+        version=entry.version,
+        body=_sub_model(entry, "body", BODY_FEATURES, BODY_RESPONSES, intra_op_threads),
+        arm=_sub_model(entry, "arm", ARM_FEATURES, ARM_RESPONSES, intra_op_threads),
+    )
+
+
+def _validate(keypoints: MarkerTrajectories, height_m: float, mass_kg: float) -> None:
+    needed = dict.fromkeys(BODY_FEATURES + ARM_FEATURES)
+    missing = [n for n in needed if n not in keypoints.names]
+    if missing:
+        raise MissingKeypointsError(
+            f"the enhancer needs keypoints {', '.join(missing)}, which the input lacks "
+            f"(it has: {', '.join(keypoints.names)})"
+        )
+    if not HEIGHT_RANGE_M[0] <= height_m <= HEIGHT_RANGE_M[1]:
+        raise SubjectError(
+            f"height {height_m} m is outside {HEIGHT_RANGE_M[0]}–{HEIGHT_RANGE_M[1]} m; "
+            "give the subject's height in metres (e.g. 1.75)"
+        )
+    if not MASS_RANGE_KG[0] <= mass_kg <= MASS_RANGE_KG[1]:
+        raise SubjectError(
+            f"mass {mass_kg} kg is outside {MASS_RANGE_KG[0]:g}–{MASS_RANGE_KG[1]:g} kg; "
+            "give the subject's mass in kilograms"
+        )
+
+
+def enhance(
+    keypoints: MarkerTrajectories,
+    height_m: float,
+    mass_kg: float,
+    config: EnhancerConfig | None = None,
+) -> EnhancementResult:
+    """Keypoints ``(T, 20, 3)`` (by name, metres, Y up) -> 43 anatomical markers ``(T, 43, 3)``.
+
+    Short keypoint gaps are interpolated; frames still missing a needed keypoint give NaN
+    markers, and each valid run of frames is enhanced on its own, because one NaN fed to an
+    LSTM poisons every later frame.
+    """
+    config = config or EnhancerConfig()
+    _validate(keypoints, height_m, mass_kg)
+    enhancer = load_enhancer(config.model, config.intra_op_threads)
+    n_frames = keypoints.n_frames
+    max_gap = int(round(config.max_gap_s * keypoints.rate_hz))
+
+    names = tuple(dict.fromkeys(BODY_FEATURES + ARM_FEATURES))
+    raw = keypoints.select(names).positions.reshape(n_frames, -1)
+    filled, was_filled = fill_short_gaps(raw, max_gap)
+    pos = filled.reshape(n_frames, len(names), 3)
+    hips = pos[:, [names.index(ROOT_PAIR[0]), names.index(ROOT_PAIR[1])]]
+    root = hips.mean(axis=1, keepdims=True)
+
+    out = np.full((n_frames, len(ANATOMICAL_MARKERS), 3), np.nan)
+    valid = np.ones(n_frames, dtype=bool)
+    segments: dict[str, list[tuple[int, int]]] = {}
+    offset = 0
+    for part, sub in (("body", enhancer.body), ("arm", enhancer.arm)):
+        idx = [names.index(n) for n in sub.features]
+        ok = np.isfinite(pos[:, idx]).all(axis=(1, 2)) & np.isfinite(root[:, 0]).all(axis=1)
+        runs = find_runs(ok)
+        n_ok = int(ok.sum())
+        if n_ok < config.min_valid_frames:
+            raise InsufficientDataError(
+                f"only {n_ok} of {n_frames} frames have every {part} keypoint "
+                f"({', '.join(sub.features)}); the enhancer needs at least "
+                f"{config.min_valid_frames}. Check occlusions or the keypoint names."
+            )
+        for a, b in runs:
+            out[a:b, offset : offset + len(sub.responses)] = sub.run(
+                pos[a:b, idx], root[a:b], height_m, mass_kg
+            )
+        segments[part] = runs
+        valid &= ok
+        offset += len(sub.responses)
+    if not valid.all():
+        log.info("enhancer: %d of %d frames invalid", int((~valid).sum()), n_frames)
+    markers = MarkerTrajectories(ANATOMICAL_MARKERS, out, keypoints.rate_hz, keypoints.times)
+    return EnhancementResult(
+        markers=markers,
+        valid=valid,
+        segments=segments,
+        filled_frames=np.flatnonzero(was_filled.any(axis=1)),
+        model=enhancer.name,
+        version=enhancer.version,
+        config=config,
+    )

@@ -1,0 +1,48 @@
+"""The `markerflow` command. A thin layer: parse arguments, call pipeline/, print results."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated
+
+import typer
+
+from services.cli import errors
+from services.cli.models_cmd import models_app
+
+app = typer.Typer(
+    help="markerflow: markerless motion capture, from keypoints to OpenSim kinematics.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+app.add_typer(models_app, name="models")
+
+
+@app.callback()
+def main(
+    debug: Annotated[
+        bool, typer.Option("--debug", help="Show full tracebacks and debug logs.")
+    ] = False,
+) -> None:
+    errors.DEBUG = debug
+    logging.basicConfig(
+        level=logging.DEBUG if debug else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+
+
+def _register() -> None:
+    # Imported here so each command module stays small and `models` works without OpenSim.
+    from services.cli import bench_cmd, enhance_cmd, kinematics_cmd, synth_cmd
+
+    app.add_typer(synth_cmd.synth_app, name="synth")
+    app.add_typer(bench_cmd.bench_app, name="bench")
+    app.command("enhance")(enhance_cmd.enhance_command)
+    app.command("kinematics")(kinematics_cmd.kinematics)
+
+
+try:
+    _register()
+except ImportError as exc:  # a half-built checkout still gets `models fetch`
+    logging.getLogger(__name__).debug("optional commands unavailable: %s", exc)

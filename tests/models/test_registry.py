@@ -1,0 +1,58 @@
+from pathlib import Path
+
+import pytest
+
+from models.registry import load_registry, parse_manifest, sha256_of
+from pipeline.errors import ModelAssetError
+
+
+def test_manifest_lists_required_models() -> None:
+    reg = load_registry()
+    enhancer = reg.get("opencap-v0.3", kind="enhancer")
+    assert {f.path for f in enhancer.files} == {
+        f"{p}/{n}" for p in ("body", "arm") for n in ("model.onnx", "mean.npy", "std.npy")
+    }
+    model = reg.get("pose2sim-simple", kind="opensim-model")
+    assert "Model_Pose2Sim_simple.osim" in {f.path for f in model.files}
+    for m in reg.models:
+        assert m.license and m.source
+        for f in m.files:
+            assert len(f.sha256) == 64
+
+
+def test_installed_assets_verify() -> None:
+    for m in load_registry().models:
+        assert m.verify() == [], f"{m.name}: run `markerflow models fetch`"
+
+
+def test_unknown_model_names_the_known_ones() -> None:
+    with pytest.raises(ModelAssetError, match="opencap-v0.3"):
+        load_registry().get("nope", kind="enhancer")
+
+
+def test_bad_kind_rejected() -> None:
+    text = """
+schema = 1
+[[models]]
+name = "x"
+version = "1"
+kind = "teapot"
+source = "local"
+license = "MIT"
+files = []
+"""
+    with pytest.raises(ModelAssetError, match="teapot"):
+        parse_manifest(text)
+
+
+def test_missing_file_says_how_to_fix(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MARKERFLOW_MODELS_DIR", str(tmp_path))
+    entry = load_registry().get("opencap-v0.3")
+    with pytest.raises(ModelAssetError, match="markerflow models fetch"):
+        entry.file("body/model.onnx")
+
+
+def test_sha256(tmp_path: Path) -> None:
+    p = tmp_path / "f"
+    p.write_bytes(b"abc")
+    assert sha256_of(p) == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
