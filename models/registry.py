@@ -42,6 +42,7 @@ class ModelEntry:
     license: str
     description: str
     files: tuple[ModelFile, ...]
+    attribution: str = ""
 
     @property
     def is_local(self) -> bool:
@@ -132,6 +133,7 @@ def parse_manifest(text: str) -> Registry:
                 license=m["license"],
                 description=m.get("description", ""),
                 files=files,
+                attribution=m.get("attribution", ""),
             )
         )
     return Registry(tuple(entries), sources)
