@@ -1,0 +1,56 @@
+"""`{data, count}` pages and the date-range filter the list endpoints share."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime
+from typing import Any, Generic, TypeVar
+
+from sqlalchemy import Select, func, select
+from sqlalchemy.orm import InstrumentedAttribute, Session
+
+from services.db.errors import FieldValidationError
+
+T = TypeVar("T")
+
+MAX_LIMIT = 500
+
+
+@dataclass(frozen=True)
+class Page(Generic[T]):
+    """One page of rows and the total count matching the filters (ignoring offset/limit)."""
+
+    data: list[T]
+    count: int
+
+
+def paginate(db: Session, stmt: Select[tuple[T]], *, offset: int, limit: int) -> Page[T]:
+    """Run `stmt` (already filtered and ordered) for one page, plus a count of all matches."""
+    if offset < 0:
+        raise FieldValidationError("offset", f"must be >= 0, got {offset}")
+    if not 1 <= limit <= MAX_LIMIT:
+        raise FieldValidationError("limit", f"must be between 1 and {MAX_LIMIT}, got {limit}")
+    count_stmt = select(func.count()).select_from(stmt.order_by(None).subquery())
+    count = db.scalar(count_stmt) or 0
+    data = list(db.scalars(stmt.offset(offset).limit(limit)))
+    return Page(data=data, count=count)
+
+
+def created_between(
+    stmt: Select[Any],
+    column: InstrumentedAttribute[datetime],
+    *,
+    created_after: datetime | None,
+    created_before: datetime | None,
+) -> Select[Any]:
+    """Filter to `created_after <= column < created_before`; either bound may be None."""
+    for field, value in (("created_after", created_after), ("created_before", created_before)):
+        if value is not None and value.utcoffset() is None:
+            raise FieldValidationError(field, "must be timezone-aware, e.g. 2024-05-01T00:00Z")
+    if created_after is not None and created_before is not None and created_after > created_before:
+        raise FieldValidationError("created_after", "must not be later than created_before")
+    if created_after is not None:
+        stmt = stmt.where(column >= created_after)
+    if created_before is not None:
+        stmt = stmt.where(column < created_before)
+    return stmt

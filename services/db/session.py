@@ -1,0 +1,110 @@
+"""Engines and sessions. SQLite for the embedded install, PostgreSQL (psycopg 3) for servers."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.engine import URL, make_url
+from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.pool import StaticPool
+
+from services.settings import get_settings
+
+SQLITE_BUSY_TIMEOUT_S = 30
+
+# Keyed by URL; one engine (and pool) per database per process.
+_lock = threading.Lock()
+_engines: dict[str, Engine] = {}
+_sessionmakers: dict[str, sessionmaker[Session]] = {}
+
+
+def normalize_url(url: str | URL) -> URL:
+    """Pin PostgreSQL URLs to psycopg 3, whatever driver (or none) they name."""
+    parsed = make_url(url)
+    if parsed.drivername in {"postgres", "postgresql", "postgresql+psycopg2"}:
+        parsed = parsed.set(drivername="postgresql+psycopg")
+    return parsed
+
+
+def _is_memory(url: URL) -> bool:
+    return url.database in (None, "", ":memory:")
+
+
+def make_engine(url: str | URL, *, sqlite_foreign_keys: bool = True, **kwargs: Any) -> Engine:
+    """A new engine for `url`. Migrations pass `sqlite_foreign_keys=False`: SQLite's batch
+    mode rebuilds tables, and with foreign keys on, dropping the old table cascades."""
+    parsed = normalize_url(url)
+    if parsed.get_backend_name() != "sqlite":
+        return create_engine(parsed, pool_pre_ping=True, **kwargs)
+
+    connect_args = {"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT_S}
+    if _is_memory(parsed):
+        kwargs.setdefault("poolclass", StaticPool)
+    else:
+        Path(parsed.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
+    engine = create_engine(parsed, connect_args=connect_args, **kwargs)
+
+    @event.listens_for(engine, "connect")
+    def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
+        cursor = dbapi_connection.cursor()
+        try:
+            # WAL lets the API read while a worker writes; foreign keys are off by default.
+            if not _is_memory(parsed):
+                cursor.execute("PRAGMA journal_mode=WAL")
+            cursor.execute(f"PRAGMA foreign_keys={'ON' if sqlite_foreign_keys else 'OFF'}")
+        finally:
+            cursor.close()
+
+    return engine
+
+
+def get_engine(url: str | None = None) -> Engine:
+    """The process-wide engine for `url` (default: settings.database_url)."""
+    key = url or get_settings().database_url
+    with _lock:
+        engine = _engines.get(key)
+        if engine is None:
+            engine = _engines[key] = make_engine(key)
+            # expire_on_commit=False: objects stay readable after session_scope commits.
+            _sessionmakers[key] = sessionmaker(bind=engine, expire_on_commit=False)
+    return engine
+
+
+def get_sessionmaker(url: str | None = None) -> sessionmaker[Session]:
+    key = url or get_settings().database_url
+    get_engine(key)
+    return _sessionmakers[key]
+
+
+@contextmanager
+def session_scope(url: str | None = None) -> Iterator[Session]:
+    """A session that commits when the block ends and rolls back if it raises.
+
+    The CRUD functions only flush; this (or the caller's own commit) makes them durable.
+    """
+    session = get_sessionmaker(url)()
+    try:
+        yield session
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    finally:
+        session.close()
+
+
+def dispose_engines(url: str | None = None) -> None:
+    """Close pooled connections and forget the cached engine for `url`, or every cached
+    engine when `url` is None (tests, forked workers)."""
+    with _lock:
+        keys = list(_engines) if url is None else [url]
+        for key in keys:
+            engine = _engines.pop(key, None)
+            if engine is not None:
+                engine.dispose()
+            _sessionmakers.pop(key, None)

@@ -1,0 +1,162 @@
+from __future__ import annotations
+
+import contextlib
+import io
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from alembic import command
+from alembic.autogenerate import compare_metadata
+from alembic.migration import MigrationContext
+from sqlalchemy import inspect, text
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from services.db import models  # noqa: F401  (registers the tables)
+from services.db.accounts import create_user
+from services.db.base import Base
+from services.db.capture import create_session, create_trial
+from services.db.enums import TrialKind
+from services.db.migrate import ALEMBIC_INI, alembic_config, downgrade, upgrade_head
+from services.db.runs import create_run
+from services.db.session import make_engine
+from services.db.subjects import create_subject
+from services.settings import get_settings
+
+MODEL_TABLES = set(Base.metadata.tables)
+
+
+def _tables(url: str) -> set[str]:
+    engine = make_engine(url)
+    try:
+        return set(inspect(engine).get_table_names())
+    finally:
+        engine.dispose()
+
+
+def _revision(url: str) -> str | None:
+    engine = make_engine(url)
+    try:
+        with engine.connect() as conn:
+            return MigrationContext.configure(conn).get_current_revision()
+    finally:
+        engine.dispose()
+
+
+def test_upgrade_head_creates_every_table(empty_database_url: str) -> None:
+    upgrade_head(empty_database_url)
+    assert _tables(empty_database_url) == MODEL_TABLES | {"alembic_version"}
+    assert _revision(empty_database_url) == "0001"
+
+
+def test_migrated_schema_matches_the_models(empty_database_url: str) -> None:
+    upgrade_head(empty_database_url)
+    engine = make_engine(empty_database_url)
+    try:
+        with engine.connect() as conn:
+            context = MigrationContext.configure(conn, opts={"compare_type": True})
+            assert compare_metadata(context, Base.metadata) == []
+    finally:
+        engine.dispose()
+
+
+def test_downgrade_and_upgrade_again_with_data(empty_database_url: str) -> None:
+    upgrade_head(empty_database_url)
+    engine = make_engine(empty_database_url)
+    try:
+        with Session(engine) as db:
+            user = create_user(db, email="cycle@example.org")
+            subject = create_subject(db, owner_id=user.id, name="S", height_m=1.7, mass_kg=70)
+            session = create_session(db, owner_id=user.id, subject_id=subject.id)
+            trial = create_trial(db, session, name="walk", kind=TrialKind.DYNAMIC)
+            create_run(db, trial, pipeline_version="0.1.0", model_versions={}, settings={})
+            db.commit()  # leaves the trials <-> runs cycle populated
+    finally:
+        engine.dispose()
+
+    downgrade(empty_database_url, "base")
+    assert _tables(empty_database_url) == {"alembic_version"}
+    assert _revision(empty_database_url) is None
+
+    upgrade_head(empty_database_url)
+    assert _tables(empty_database_url) == MODEL_TABLES | {"alembic_version"}
+
+
+def test_upgrade_head_is_idempotent_and_ignores_cwd(
+    empty_database_url: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    upgrade_head(empty_database_url)
+    upgrade_head(empty_database_url)
+    assert _revision(empty_database_url) == "0001"
+
+
+def test_url_defaults_to_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    url = f"sqlite:///{tmp_path / 'from-settings.db'}"
+    monkeypatch.setenv("MARKERFLOW_ENVIRONMENT", "test")
+    monkeypatch.setenv("MARKERFLOW_DATABASE_URL", url)
+    get_settings.cache_clear()
+    try:
+        upgrade_head()
+    finally:
+        get_settings.cache_clear()
+    assert _revision(url) == "0001"
+
+
+def test_alembic_cli_takes_x_url(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'cli.db'}"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "alembic",
+            "-c",
+            str(ALEMBIC_INI),
+            "-x",
+            f"url={url}",
+            "upgrade",
+            "head",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert _revision(url) == "0001"
+
+
+def test_offline_sql_for_postgresql() -> None:
+    config = alembic_config("postgresql+psycopg://nobody@localhost/none")
+    buffer = io.StringIO()
+    config.output_buffer = buffer
+    with contextlib.redirect_stdout(buffer):
+        command.upgrade(config, "head", sql=True)
+    sql = buffer.getvalue()
+    assert "CREATE TABLE runs" in sql
+    assert "ALTER TABLE trials ADD CONSTRAINT fk_trials_current_run_id_runs" in sql
+
+
+def test_check_constraints_guard_enum_columns(empty_database_url: str) -> None:
+    upgrade_head(empty_database_url)
+    engine = make_engine(empty_database_url)
+    try:
+        with engine.connect() as conn, pytest.raises(IntegrityError, match="(?i)check"):
+            conn.execute(
+                text(
+                    "INSERT INTO users (email, is_admin, created_at) "
+                    "VALUES ('c@example.org', false, CURRENT_TIMESTAMP)"
+                )
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO subjects (owner_id, name, height_m, mass_kg, sex, notes,"
+                    " created_at) SELECT id, 'S', 1.7, 70, 'unknown', '', CURRENT_TIMESTAMP"
+                    " FROM users"
+                )
+            )
+    finally:
+        engine.dispose()

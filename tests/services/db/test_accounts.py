@@ -1,0 +1,81 @@
+from __future__ import annotations
+
+import hashlib
+
+import pytest
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from services.db.accounts import (
+    authenticate_token,
+    create_token,
+    create_user,
+    create_user_with_token,
+    list_tokens,
+    revoke_token,
+)
+from services.db.errors import ConflictError, FieldValidationError
+from services.db.models import ApiToken, User
+
+
+def test_issued_token_authenticates_and_is_stored_only_as_hash(db: Session) -> None:
+    user, issued = create_user_with_token(db, email="Ada@Example.org", token_name="laptop")
+
+    assert user.email == "ada@example.org"
+    assert issued.plaintext.startswith("mf_")
+    assert issued.token.prefix == issued.plaintext[:8]
+    assert issued.token.token_hash == hashlib.sha256(issued.plaintext.encode()).hexdigest()
+    rows = db.execute(select(ApiToken.token_hash, ApiToken.prefix, ApiToken.name)).all()
+    assert rows and all(issued.plaintext not in row for row in rows)
+
+    assert issued.token.last_used_at is None
+    assert authenticate_token(db, issued.plaintext) == user
+    assert issued.token.last_used_at is not None
+    assert issued.token.last_used_at.tzinfo is not None
+
+
+@pytest.mark.parametrize(
+    "mutate",
+    [
+        lambda t: t[:-1] + ("A" if t[-1] != "A" else "B"),
+        lambda t: t[:8],
+        lambda t: "",
+        lambda t: "x" * 10_000,
+    ],
+)
+def test_wrong_or_malformed_token_is_refused(db: Session, owner: User, mutate) -> None:
+    issued = create_token(db, owner, name="ci")
+    assert authenticate_token(db, mutate(issued.plaintext)) is None
+    assert issued.token.last_used_at is None
+
+
+def test_revoked_token_is_refused(db: Session, owner: User, stranger: User) -> None:
+    keep = create_token(db, owner, name="keep")
+    drop = create_token(db, owner, name="drop")
+
+    assert not revoke_token(db, user_id=stranger.id, token_id=drop.token.id)
+    assert authenticate_token(db, drop.plaintext) == owner
+    assert revoke_token(db, user_id=owner.id, token_id=drop.token.id)
+
+    assert authenticate_token(db, drop.plaintext) is None
+    assert authenticate_token(db, keep.plaintext) == owner
+    assert [t.name for t in list_tokens(db, user_id=owner.id)] == ["keep", "drop"]
+
+
+def test_duplicate_email_is_a_conflict_naming_the_field(db: Session, owner: User) -> None:
+    with pytest.raises(ConflictError) as caught:
+        create_user(db, email=owner.email.upper())
+    assert caught.value.field == "email"
+
+
+@pytest.mark.parametrize("email", ["", "no-at-sign", "a@nodot", "a b@example.org"])
+def test_malformed_email_names_the_field(db: Session, email: str) -> None:
+    with pytest.raises(FieldValidationError) as caught:
+        create_user(db, email=email)
+    assert caught.value.field == "email"
+
+
+def test_token_name_is_validated(db: Session, owner: User) -> None:
+    with pytest.raises(FieldValidationError) as caught:
+        create_token(db, owner, name="  ")
+    assert caught.value.field == "name"

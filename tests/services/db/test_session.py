@@ -1,0 +1,60 @@
+from __future__ import annotations
+
+import pytest
+from sqlalchemy import select, text
+
+from services.db.accounts import create_user, get_user_by_email
+from services.db.session import (
+    dispose_engines,
+    get_engine,
+    make_engine,
+    normalize_url,
+    session_scope,
+)
+
+
+@pytest.mark.parametrize(
+    "url",
+    ["postgres://u@h/db", "postgresql://u@h/db", "postgresql+psycopg2://u@h/db"],
+)
+def test_postgres_urls_use_psycopg3(url: str) -> None:
+    assert normalize_url(url).drivername == "postgresql+psycopg"
+
+
+def test_sqlite_connections_get_wal_and_foreign_keys(tmp_path) -> None:
+    engine = make_engine(f"sqlite:///{tmp_path / 'nested' / 'x.db'}")
+    try:
+        with engine.connect() as conn:
+            assert conn.execute(text("PRAGMA foreign_keys")).scalar() == 1
+            assert conn.execute(text("PRAGMA journal_mode")).scalar() == "wal"
+    finally:
+        engine.dispose()
+    assert (tmp_path / "nested" / "x.db").exists()
+
+
+def test_migration_engine_turns_foreign_keys_off(tmp_path) -> None:
+    engine = make_engine(f"sqlite:///{tmp_path / 'x.db'}", sqlite_foreign_keys=False)
+    try:
+        with engine.connect() as conn:
+            assert conn.execute(text("PRAGMA foreign_keys")).scalar() == 0
+    finally:
+        engine.dispose()
+
+
+def test_session_scope_commits_or_rolls_back(database_url: str) -> None:
+    with session_scope(database_url) as db:
+        create_user(db, email="scope-commit@example.org")
+    with pytest.raises(RuntimeError), session_scope(database_url) as db:
+        create_user(db, email="scope-rollback@example.org")
+        raise RuntimeError("boom")
+
+    with session_scope(database_url) as db:
+        assert get_user_by_email(db, "scope-commit@example.org") is not None
+        assert get_user_by_email(db, "scope-rollback@example.org") is None
+        # expire_on_commit=False: loaded objects stay usable after the block.
+        user = get_user_by_email(db, "scope-commit@example.org")
+    assert user.email == "scope-commit@example.org"
+    assert get_engine(database_url) is get_engine(database_url)
+    dispose_engines(database_url)
+    with session_scope(database_url) as db:
+        assert db.scalar(select(text("1"))) == 1
