@@ -12,9 +12,12 @@ from rich.table import Table
 from models.fetch import fetch_all
 from models.registry import load_registry
 from services.cli.errors import friendly
+from services.cli.pose_cmd import add_detector, add_pose
 
 models_app = typer.Typer(help="Fetch and list registry models.", no_args_is_help=True)
 console = Console()
+models_app.command("add-pose")(add_pose)
+models_app.command("add-detector")(add_detector)
 
 
 @models_app.command("fetch")

@@ -1,0 +1,162 @@
+"""2D keypoints made elsewhere: OpenPose-style JSON folders and per-camera NPZ files.
+
+OpenPose JSON: a folder of ``<name>_<frame>_keypoints.json``, one per frame, each with
+``people[*].pose_keypoints_2d`` as a flat ``x, y, c, x, y, c, ...`` list, as OpenPose
+(BODY_25), MMPose/RTMPose exporters and Pose2Sim (HALPE_26, COCO-WholeBody-133) write
+it. A keypoint written as confidence 0 is missing.
+
+NPZ, one per camera:
+
+- ``keypoints``: ``(T, K, 3)`` float x, y (pixels), confidence; NaN or confidence 0 where
+  missing. ``(T, P, K, 3)`` holds P people per frame (NaN-padded) and goes through
+  :func:`~pipeline.pose.tracking.select_subject`.
+- ``layout``: str, a layout name (``coco-wholebody-133``, ``halpe-26``, ``body-25``,
+  ``coco-17``).
+- ``fps``: optional float, frames per second.
+
+Where several people appear, the subject is chosen by
+:func:`~pipeline.pose.tracking.select_subject`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.pose.errors import KeypointFileError
+from pipeline.pose.layouts import Layout, get_layout, layout_for_count
+from pipeline.pose.result import PoseResult
+from pipeline.pose.tracking import TrackingConfig, select_subject
+
+_FRAME_NUMBER = re.compile(r"(\d+)(?!.*\d)")
+
+
+def _frame_key(path: Path) -> tuple[int, str]:
+    found = _FRAME_NUMBER.search(path.name.removesuffix("_keypoints.json"))
+    return (int(found.group(1)) if found else -1, path.name)
+
+
+def _people(path: Path) -> list[list[float]]:
+    try:
+        data = json.loads(path.read_text())
+        return [list(map(float, p["pose_keypoints_2d"])) for p in data.get("people", [])]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise KeypointFileError(
+            f"{path} is not an OpenPose keypoint file (need people[*].pose_keypoints_2d): {exc}"
+        ) from exc
+
+
+def _mark_missing(people: np.ndarray) -> np.ndarray:
+    """``(..., K, 3)``: confidence <= 0 or non-finite -> ``(NaN, NaN, 0)``."""
+    out = np.array(people, dtype=float)
+    missing = ~(out[..., 2] > 0) | ~np.isfinite(out[..., :2]).all(axis=-1)
+    out[missing] = (np.nan, np.nan, 0.0)
+    return out
+
+
+def _pick(
+    candidates: list[np.ndarray], layout: Layout, tracking: TrackingConfig | None
+) -> np.ndarray:
+    """Per-frame ``(N_t, K, 3)`` people -> ``(T, K, 3)`` of the subject (NaN where absent)."""
+    chosen = select_subject(candidates, tracking or TrackingConfig())
+    out = np.full((len(candidates), layout.n_keypoints, 3), np.nan)
+    out[..., 2] = 0.0
+    for t, idx in enumerate(chosen):
+        if idx >= 0:
+            out[t] = candidates[t][idx]
+    return out
+
+
+def read_openpose_json(
+    directory: Path,
+    layout: Layout | str | None = None,
+    fps: float | None = None,
+    tracking: TrackingConfig | None = None,
+) -> PoseResult:
+    """A folder of ``*_keypoints.json`` -> the subject's :class:`PoseResult`, frames in order.
+
+    The layout is taken from the keypoint count (75: BODY_25, 78: HALPE_26, 399:
+    COCO-WholeBody-133, 51: COCO-17) unless given.
+    """
+    directory = Path(directory)
+    files = sorted(directory.glob("*_keypoints.json"), key=_frame_key)
+    if not files:
+        raise KeypointFileError(f"no *_keypoints.json files in {directory}")
+    frames = [_people(f) for f in files]
+    lengths = {len(p) for people in frames for p in people}
+    if isinstance(layout, str):
+        layout = get_layout(layout)
+    if layout is None:
+        if not lengths:
+            raise KeypointFileError(
+                f"nobody is detected in any file of {directory}; pass the layout explicitly"
+            )
+        if len(lengths) > 1 or min(lengths) % 3:
+            raise KeypointFileError(
+                f"{directory}: pose_keypoints_2d lengths {sorted(lengths)} are not one "
+                "multiple of 3 (x, y, c per keypoint)"
+            )
+        layout = layout_for_count(lengths.pop() // 3)
+    expected = 3 * layout.n_keypoints
+    bad = next(
+        (f for f, ps in zip(files, frames, strict=True) if any(len(p) != expected for p in ps)),
+        None,
+    )
+    if bad is not None:
+        raise KeypointFileError(
+            f"{bad}: pose_keypoints_2d should hold {expected} numbers ({layout.name}); "
+            "check the layout"
+        )
+    candidates = [
+        _mark_missing(np.reshape(ps, (-1, layout.n_keypoints, 3)))
+        if ps
+        else np.zeros((0, layout.n_keypoints, 3))
+        for ps in frames
+    ]
+    return PoseResult(_pick(candidates, layout, tracking), layout, str(directory), fps)
+
+
+def read_keypoints_npz(path: Path, tracking: TrackingConfig | None = None) -> PoseResult:
+    """One camera's NPZ (keys in the module docstring) -> :class:`PoseResult`."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            raw = {k: data[k] for k in data.files}
+    except (OSError, ValueError) as exc:
+        raise KeypointFileError(f"cannot read {path} as .npz: {exc}") from exc
+    missing = [k for k in ("keypoints", "layout") if k not in raw]
+    if missing:
+        raise KeypointFileError(
+            f"{path} lacks {', '.join(missing)}; it needs keypoints (T, K, 3) and layout (str)"
+        )
+    layout = get_layout(str(raw["layout"]))
+    kp = np.asarray(raw["keypoints"], dtype=float)
+    k = layout.n_keypoints
+    if kp.ndim not in (3, 4) or kp.shape[-2:] != (k, 3):
+        raise KeypointFileError(
+            f"{path}: keypoints have shape {kp.shape}; {layout.name} needs (T, {k}, 3) "
+            f"or (T, P, {k}, 3)"
+        )
+    kp = _mark_missing(kp)
+    if kp.ndim == 4:
+        present = [frame[(frame[..., 2] > 0).any(axis=-1)] for frame in kp]
+        kp = _pick(present, layout, tracking)
+    fps = float(raw["fps"]) if "fps" in raw else None
+    return PoseResult(kp, layout, str(path), fps)
+
+
+def write_keypoints_npz(path: Path, result: PoseResult) -> None:
+    """Write ``result`` as an NPZ :func:`read_keypoints_npz` reads (temporary name, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    extra = {} if result.fps is None else {"fps": np.float64(result.fps)}
+    try:
+        with tmp.open("wb") as fh:
+            np.savez(fh, keypoints=result.keypoints, layout=np.str_(result.layout.name), **extra)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
