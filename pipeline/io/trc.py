@@ -1,6 +1,7 @@
 """OpenSim .trc marker files: read (m or mm) and write (m or mm).
 
-Missing samples are written as empty fields, which OpenSim reads as NaN.
+Missing samples are written as ``NaN``: OpenSim rejects a row whose last cells are empty.
+On reading, empty fields and ``NaN`` both become NaN.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def write_trc(path: Path | str, traj: MarkerTrajectories, units: str = "m") -> P
     ]
     data = traj.positions.reshape(n_frames, -1) / _SCALE_TO_M[units]
     for i in range(n_frames):
-        cells = ["" if math.isnan(v) else f"{v:.6f}" for v in data[i]]
+        cells = ["NaN" if math.isnan(v) else f"{v:.6f}" for v in data[i]]
         lines.append(f"{i + 1}\t{traj.times[i]:.6f}\t" + "\t".join(cells))
     tmp = path.with_name(path.name + ".part")
     tmp.write_text("\n".join(lines) + "\n")

@@ -1,0 +1,163 @@
+"""Find the stillest stretch of a static trial, for scaling.
+
+As in OpenCap (``getScaleTimeRange`` with ``removeRoot=True``, relaxed step by step in its
+``main.py``): markers are expressed relative to the root so that slow sway of the whole body
+does not count as motion; a window qualifies when every marker stays within a threshold over
+it. The search starts strict and relaxes: for each threshold (3, 4, ... 15 mm) it tries window
+lengths from 1.0 s down to 0.5 s in 0.1 s steps, and the first (threshold, length) that any
+window meets wins; among those windows, the stillest one is returned.
+
+Motion of a marker over a window is the diagonal of its bounding box (mm), i.e. the norm of
+its per-axis ranges. A marker with any NaN inside a window is ignored for that window, but a
+window must have at least ``min_marker_fraction`` of the trial's markers fully visible.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from pipeline.errors import ScalingError, StaticTrialError
+from pipeline.markers import ROOT, ROOT_PAIR
+from pipeline.trajectories import MarkerTrajectories
+
+#: Fallback roots, tried in order when ``midHip`` is absent: hip keypoints, then pelvis markers.
+PELVIS_MARKERS: tuple[tuple[str, ...], ...] = (
+    ROOT_PAIR,
+    ("r.ASIS_study", "L.ASIS_study", "r.PSIS_study", "L.PSIS_study"),
+)
+
+
+@dataclass(frozen=True)
+class StaticWindowConfig:
+    """Defaults follow OpenCap: 1 s window, 3 mm start, +1 mm steps, 15 mm at most."""
+
+    window_s: float = 1.0
+    min_window_s: float = 0.5
+    window_step_s: float = 0.1
+    start_threshold_mm: float = 3.0
+    threshold_step_mm: float = 1.0
+    max_threshold_mm: float = 15.0
+    min_marker_fraction: float = 0.8
+
+
+@dataclass(frozen=True)
+class StaticWindow:
+    """A still window: frames ``[start, stop)``, times ``[start_s, end_s]`` (inclusive)."""
+
+    start: int
+    stop: int
+    start_s: float
+    end_s: float
+    threshold_mm: float
+    motion_mm: float
+    root: str
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+def root_trajectory(traj: MarkerTrajectories) -> tuple[np.ndarray | None, str]:
+    """``(T, 3)`` root position and its description: midHip, else the mean of hips or of the
+    pelvis markers; ``(None, "none")`` when none of them is present."""
+    if ROOT in traj.names:
+        return traj.marker(ROOT), ROOT
+    for group in PELVIS_MARKERS:
+        if all(n in traj.names for n in group):
+            return traj.select(group).positions.mean(axis=1), "mean of " + "/".join(group)
+    return None, "none"
+
+
+def find_static_window(
+    traj: MarkerTrajectories, config: StaticWindowConfig | None = None
+) -> StaticWindow:
+    """The stillest window of ``traj`` (positions ``(T, M, 3)`` in metres), relaxing the
+    threshold until one is found; raises StaticTrialError if none meets the loosest one."""
+    cfg = config or StaticWindowConfig()
+    if not 0 < cfg.min_window_s <= cfg.window_s:
+        raise ValueError(f"need 0 < min_window_s <= window_s, got {cfg}")
+    root, root_name = root_trajectory(traj)
+    rel = traj.positions if root is None else traj.positions - root[:, None, :]
+    keep = [i for i, n in enumerate(traj.names) if n != ROOT and np.isfinite(rel[:, i]).any()]
+    if not keep:
+        raise StaticTrialError("the static trial has no visible markers; check the TRC")
+    rel = rel[:, keep]
+    lengths = _window_lengths(traj.rate_hz, traj.n_frames, cfg)
+    if not lengths:
+        raise StaticTrialError(
+            f"the static trial lasts {traj.n_frames / traj.rate_hz:.2f} s, shorter than the "
+            f"{cfg.min_window_s:.1f} s still window scaling needs; record at least 2 s standing "
+            "still"
+        )
+    motion = {n: _window_motion_mm(rel, n, cfg.min_marker_fraction) for n in lengths}
+    threshold = cfg.start_threshold_mm
+    while threshold <= cfg.max_threshold_mm + 1e-9:
+        for n in lengths:
+            m = motion[n]
+            if np.nanmin(m, initial=np.inf) < threshold:
+                start = int(np.nanargmin(m))
+                return StaticWindow(
+                    start=start,
+                    stop=start + n,
+                    start_s=float(traj.times[start]),
+                    end_s=float(traj.times[start + n - 1]),
+                    threshold_mm=float(threshold),
+                    motion_mm=float(m[start]),
+                    root=root_name,
+                )
+        threshold += cfg.threshold_step_mm
+    best = min((float(np.nanmin(m, initial=np.inf)) for m in motion.values()), default=np.inf)
+    raise StaticTrialError(
+        f"no window of at least {cfg.min_window_s:.1f} s where markers move less than "
+        f"{cfg.max_threshold_mm:.0f} mm relative to the pelvis (stillest: {best:.0f} mm); "
+        f"ask the subject to stand still for 2 s at the start"
+    )
+
+
+def _window_lengths(rate_hz: float, n_frames: int, cfg: StaticWindowConfig) -> list[int]:
+    """Window lengths in frames, longest first, that fit in the trial."""
+    out: list[int] = []
+    duration = cfg.window_s
+    while duration >= cfg.min_window_s - 1e-9:
+        n = int(round(duration * rate_hz)) + 1
+        if n <= n_frames and n not in out:
+            out.append(n)
+        duration -= cfg.window_step_s
+    return out
+
+
+def _window_motion_mm(rel: np.ndarray, n: int, min_fraction: float) -> np.ndarray:
+    """``(T - n + 1,)`` worst marker motion (bounding-box diagonal, mm) of each window of
+    ``n`` frames; NaN where too few markers are visible throughout the window."""
+    flat = rel.reshape(rel.shape[0], -1)  # (T, 3M)
+    windows = sliding_window_view(flat, n, axis=0)  # (W, 3M, n), a view
+    ranges = windows.max(axis=-1) - windows.min(axis=-1)  # NaN if any sample is NaN
+    diag = np.linalg.norm(ranges.reshape(ranges.shape[0], -1, 3), axis=-1) * 1e3  # (W, M)
+    visible = np.isfinite(diag)
+    worst = np.where(visible, diag, -np.inf).max(axis=1)
+    enough = visible.sum(axis=1) >= np.ceil(min_fraction * visible.shape[1])
+    return np.where(enough, worst, np.nan)
+
+
+def check_units(static: MarkerTrajectories) -> None:
+    """Refuse a static trial whose size says it is in the wrong units, before the window
+    search turns millimetres of sway into metres (body diagonal, median over frames)."""
+    finite = np.isfinite(static.positions).all(axis=2)  # (T, M)
+    if finite.any(axis=0).sum() < 3:
+        return
+    pos = np.where(finite[..., None], static.positions, np.nan)[finite.any(axis=1)]
+    extent = np.median(np.nanmax(pos, axis=1) - np.nanmin(pos, axis=1), axis=0)
+    size_m = float(np.linalg.norm(extent))
+    if size_m > 10.0:
+        raise ScalingError(
+            f"the static markers span {size_m:.0f} m: they look like millimetres read as metres; "
+            "write the TRC with Units mm, or divide the positions by 1000"
+        )
+    if size_m < 0.05:
+        raise ScalingError(
+            f"the static markers span only {size_m * 1000:.1f} mm: they look like metres read as "
+            "millimetres; check the TRC's Units header"
+        )
