@@ -307,8 +307,9 @@ def run_ik(
         tool.setModel(model)
         tool.set_model_file(str(model_path))
         tool.set_marker_file(str(trc))
-        tool.set_time_range(0, float(solved.times[0]))
-        tool.set_time_range(1, float(solved.times[-1]))
+        # Padded: the .trc stores rounded times, and OpenSim drops frames outside the range.
+        tool.set_time_range(0, float(solved.times[0]) - 1e-6)
+        tool.set_time_range(1, float(solved.times[-1]) + 1e-6)
         tool.setResultsDir(str(out))
         tool.set_output_motion_file(str(raw_mot))
         tool.set_accuracy(cfg.accuracy)

@@ -10,6 +10,10 @@ window meets wins; among those windows, the stillest one is returned.
 Motion of a marker over a window is the diagonal of its bounding box (mm), i.e. the norm of
 its per-axis ranges. A marker with any NaN inside a window is ignored for that window, but a
 window must have at least ``min_marker_fraction`` of the trial's markers fully visible.
+
+Video keypoints jitter by 10–20 mm from frame to frame even when the subject stands still,
+which alone exceeds every threshold; so the root-relative trajectories are first low-passed
+at ``smoothing_cutoff_hz`` (zero-phase Butterworth), and what is measured is postural drift.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from pipeline.errors import ScalingError, StaticTrialError
+from pipeline.filtering import FilterConfig, filter_trajectories
 from pipeline.markers import ROOT, ROOT_PAIR
 from pipeline.trajectories import MarkerTrajectories
 
@@ -41,6 +46,8 @@ class StaticWindowConfig:
     threshold_step_mm: float = 1.0
     max_threshold_mm: float = 15.0
     min_marker_fraction: float = 0.8
+    #: Low-pass applied before measuring motion; ``None`` measures the raw trajectories.
+    smoothing_cutoff_hz: float | None = 1.0
 
 
 @dataclass(frozen=True)
@@ -81,6 +88,9 @@ def find_static_window(
         raise ValueError(f"need 0 < min_window_s <= window_s, got {cfg}")
     root, root_name = root_trajectory(traj)
     rel = traj.positions if root is None else traj.positions - root[:, None, :]
+    if cfg.smoothing_cutoff_hz is not None:
+        smooth = FilterConfig(cutoff_hz=cfg.smoothing_cutoff_hz, max_gap_s=0.0)
+        rel = filter_trajectories(rel, traj.rate_hz, smooth).positions
     keep = [i for i, n in enumerate(traj.names) if n != ROOT and np.isfinite(rel[:, i]).any()]
     if not keep:
         raise StaticTrialError("the static trial has no visible markers; check the TRC")

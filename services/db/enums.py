@@ -54,19 +54,21 @@ class RunStatus(enum.StrEnum):
     FAILED = "failed"
 
 
+# failed -> queued is a retry of the same run with the same settings (see runs.requeue_run).
 RUN_TRANSITIONS: dict[RunStatus, frozenset[RunStatus]] = {
     RunStatus.QUEUED: frozenset({RunStatus.RUNNING, RunStatus.FAILED}),
     RunStatus.RUNNING: frozenset({RunStatus.DONE, RunStatus.FAILED}),
     RunStatus.DONE: frozenset(),
-    RunStatus.FAILED: frozenset(),
+    RunStatus.FAILED: frozenset({RunStatus.QUEUED}),
 }
 
 
 def check_run_transition(current: RunStatus, target: RunStatus) -> None:
     """Raise IllegalTransitionError unless `current -> target` is allowed.
 
-    Staying put is allowed (a redelivered task). Finished runs stay finished: a re-run is a
-    new Run, so the old one's settings and results are kept.
+    Staying put is allowed (a redelivered task). Done runs stay done: a re-run is a new Run,
+    so the old one's settings and results are kept. A failed run may be queued again (a
+    retry): it keeps its settings and resumes from its first step that is not done.
     """
     if target == current or target in RUN_TRANSITIONS[current]:
         return

@@ -191,3 +191,26 @@ def update_step(
         step.error_message = error_message
     db.flush()
     return step
+
+
+def requeue_run(db: Session, run: Run) -> Run:
+    """Queue a failed run again (a retry) with the same settings.
+
+    Done steps keep their status and artifacts; failed or interrupted (running) steps go back
+    to pending, so a worker resumes from the first step that is not done.
+    """
+    check_run_transition(run.status, RunStatus.QUEUED)
+    run.status = RunStatus.QUEUED
+    run.worker = None
+    run.started_at = None
+    run.finished_at = None
+    run.error_type = None
+    run.error_message = None
+    for step in run.steps:
+        if step.status in (StepStatus.FAILED, StepStatus.RUNNING):
+            step.status = StepStatus.PENDING
+            step.progress_pct = 0.0
+            step.error_type = None
+            step.error_message = None
+    db.flush()
+    return run

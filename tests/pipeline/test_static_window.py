@@ -32,9 +32,13 @@ def _trial(
     return MarkerTrajectories.from_array(NAMES, pos, RATE_HZ)
 
 
+#: These tests check the search itself on abrupt still segments; smoothing would blur edges.
+RAW = StaticWindowConfig(smoothing_cutoff_hz=None)
+
+
 def test_finds_the_inserted_still_segment() -> None:
     traj = _trial(6.0, still=(3.0, 4.4))
-    w = find_static_window(traj)
+    w = find_static_window(traj, RAW)
     assert 3.0 - 1e-9 <= w.start_s and w.end_s <= 4.4 + 1e-9
     assert w.duration_s == pytest.approx(1.0)
     assert w.threshold_mm == 3.0
@@ -45,7 +49,7 @@ def test_finds_the_inserted_still_segment() -> None:
 
 def test_relaxes_the_threshold_until_a_window_qualifies() -> None:
     traj = _trial(5.0, still=(1.0, 2.5), jitter_mm=6.0)
-    w = find_static_window(traj)
+    w = find_static_window(traj, RAW)
     assert 1.0 - 1e-9 <= w.start_s and w.end_s <= 2.5 + 1e-9
     assert 3.0 < w.threshold_mm <= 15.0
     assert w.motion_mm < w.threshold_mm
@@ -53,10 +57,22 @@ def test_relaxes_the_threshold_until_a_window_qualifies() -> None:
 
 def test_shorter_window_when_no_full_second_is_still() -> None:
     traj = _trial(5.0, still=(2.0, 2.7))
-    w = find_static_window(traj)
+    w = find_static_window(traj, RAW)
     assert w.threshold_mm == 3.0
     assert 0.5 - 1e-9 <= w.duration_s < 1.0
     assert 2.0 - 1e-9 <= w.start_s and w.end_s <= 2.7 + 1e-9
+
+
+def test_video_jitter_is_not_motion() -> None:
+    """18 mm of Gaussian keypoint jitter (as from a pose estimator) on a still stance: the raw
+    range test fails, the default low-pass sees the stillness."""
+    traj = _trial(5.0, still=(1.0, 4.0))
+    noisy = traj.positions + np.random.default_rng(3).normal(0, 0.018, traj.positions.shape)
+    noisy = MarkerTrajectories(traj.names, noisy, traj.rate_hz, traj.times)
+    with pytest.raises(StaticTrialError):
+        find_static_window(noisy, RAW)
+    w = find_static_window(noisy)
+    assert 1.0 - 0.3 <= w.start_s and w.end_s <= 4.0 + 0.3
 
 
 def test_raises_when_nothing_is_still() -> None:

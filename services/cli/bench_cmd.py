@@ -1,0 +1,70 @@
+"""`markerflow bench ...`: benchmarks that print side-by-side numbers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from services.cli.errors import friendly
+from services.cli.progress import step_progress
+
+bench_app = typer.Typer(help="Accuracy and speed benchmarks.", no_args_is_help=True)
+console = Console()
+
+
+@bench_app.command("accuracy")
+@friendly
+def accuracy(
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write results here.")] = None,
+    quick: Annotated[bool, typer.Option(help="Short clip of each motion (< 2 min).")] = False,
+    motions: Annotated[str, typer.Option(help="Comma-separated subset of motions.")] = "",
+    noise_mm: Annotated[float, typer.Option(help="Keypoint noise, std per axis.")] = 18.0,
+    enhancer: Annotated[str, typer.Option(help="Registry enhancer name.")] = "opencap-v0.3",
+    workdir: Annotated[Path | None, typer.Option(help="Keep OpenSim outputs here.")] = None,
+) -> None:
+    """IK on true markers vs enhanced markers vs raw keypoints, per motion (Table II metrics)."""
+    from benchmarks.accuracy import AccuracyConfig, markdown_table, run, write_json
+
+    config = AccuracyConfig(
+        quick=quick,
+        noise_mm=noise_mm,
+        enhancer=enhancer,
+        motions=tuple(m.strip() for m in motions.split(",") if m.strip()),
+    )
+    names = config.motion_names()
+    with step_progress() as bar:
+        task = bar.add_task("accuracy", total=len(names))
+
+        def advance(name: str) -> None:
+            bar.update(task, description=f"accuracy: {name}")
+            if name != names[0]:
+                bar.advance(task)
+
+        result = run(config, workdir=workdir, progress=advance)
+        bar.update(task, completed=len(names), description="accuracy")
+    console.print(markdown_table(result), markup=False, highlight=False, soft_wrap=True)
+    if json_path:
+        write_json(result, json_path)
+        console.print(f"wrote {json_path}")
+
+
+@bench_app.command("pose")
+@friendly
+def pose(
+    model: Annotated[str | None, typer.Option(help="Registered pose model name.")] = None,
+    tiny: Annotated[bool, typer.Option(help="Use the synthetic test model.")] = False,
+    frames: Annotated[int, typer.Option(help="Frames to time.")] = 64,
+    batch_size: Annotated[int, typer.Option(help="Crops per inference call.")] = 8,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write results here.")] = None,
+) -> None:
+    """ONNX pose step per frame vs bare onnxruntime session.run: pre/post overhead ratio."""
+    from benchmarks.pose_overhead import main as pose_main
+
+    argv = ["--frames", str(frames), "--batch-size", str(batch_size)]
+    argv += ["--model", model] if model else []
+    argv += ["--tiny"] if tiny else []
+    argv += ["--json", str(json_path)] if json_path else []
+    pose_main(argv)
