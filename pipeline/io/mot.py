@@ -25,6 +25,7 @@ def write_mot(path: Path | str, coords: Coordinates, name: str = "Coordinates") 
     ]
     for t, row in zip(coords.times, coords.values, strict=True):
         lines.append(f"{t:.6f}\t" + "\t".join(f"{v:.8f}" for v in row))
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(path)

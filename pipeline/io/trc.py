@@ -36,6 +36,7 @@ def write_trc(path: Path | str, traj: MarkerTrajectories, units: str = "m") -> P
     for i in range(n_frames):
         cells = ["NaN" if math.isnan(v) else f"{v:.6f}" for v in data[i]]
         lines.append(f"{i + 1}\t{traj.times[i]:.6f}\t" + "\t".join(cells))
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(path)
