@@ -34,13 +34,21 @@ def main(
 
 def _register() -> None:
     # Imported here so each command module stays small and `models` works without OpenSim.
-    from services.cli import bench_cmd, demo_cmd, enhance_cmd, kinematics_cmd, synth_cmd
+    from services.cli import (
+        bench_cmd,
+        demo_cmd,
+        enhance_cmd,
+        kinematics_cmd,
+        process_cmd,
+        synth_cmd,
+    )
 
     app.add_typer(synth_cmd.synth_app, name="synth")
     app.add_typer(bench_cmd.bench_app, name="bench")
     app.command("enhance")(enhance_cmd.enhance_command)
     app.command("kinematics")(kinematics_cmd.kinematics)
     app.command("demo")(demo_cmd.demo)
+    app.command("process")(process_cmd.process)
 
 
 try:

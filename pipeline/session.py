@@ -1,0 +1,182 @@
+"""A capture session on disk: ``session.json`` with subject, calibration and trials.
+
+Schema (paths are relative to the session directory)::
+
+    {
+      "format": "markerflow-session", "version": 1,
+      "subject": {"height_m": 1.75, "mass_kg": 70.0, "sex": null},
+      "calibration": "calibration.json",            # or inline {"cameras": [...]}
+      "trials": [
+        {"name": "static", "kind": "static",
+         "videos": {"cam0": "videos/static/cam0.mp4", "cam1": "videos/static/cam1.mp4"}},
+        {"name": "walk", "kind": "dynamic",
+         "keypoints": {"cam0": "kp/walk_cam0.npz", "cam1": "kp/walk_cam1/"}}
+      ]
+    }
+
+A trial gives either one video per camera or one 2D-keypoint source per camera (an NPZ
+file, or a directory of OpenPose-style JSON). Validation reports every problem at once.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from pipeline.camera import Camera, cameras_from_dict, load_cameras
+from pipeline.enhancer import HEIGHT_RANGE_M, MASS_RANGE_KG
+from pipeline.errors import PipelineError
+
+SESSION_FORMAT = "markerflow-session"
+TrialKind = Literal["static", "dynamic"]
+
+
+class SessionError(PipelineError):
+    """session.json is invalid; ``problems`` lists every one found."""
+
+    def __init__(self, path: Path, problems: list[str]) -> None:
+        self.problems = problems
+        listing = "; ".join(problems)
+        super().__init__(f"{path}: {len(problems)} problem(s): {listing}")
+
+
+@dataclass(frozen=True)
+class SubjectInfo:
+    height_m: float
+    mass_kg: float
+    sex: str | None = None
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    name: str
+    kind: TrialKind
+    #: camera name -> absolute path of its video, or of its 2D keypoints (NPZ or JSON dir)
+    sources: dict[str, Path]
+    source_kind: Literal["videos", "keypoints"]
+
+
+@dataclass(frozen=True)
+class Session:
+    root: Path
+    subject: SubjectInfo
+    cameras: tuple[Camera, ...]
+    trials: tuple[TrialSpec, ...]
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.cameras)
+
+    @property
+    def static_trial(self) -> TrialSpec:
+        return next(t for t in self.trials if t.kind == "static")
+
+    def trial(self, name: str) -> TrialSpec:
+        for t in self.trials:
+            if t.name == name:
+                return t
+        raise KeyError(f"no trial {name!r}; have {', '.join(t.name for t in self.trials)}")
+
+
+def _subject(raw: Any, problems: list[str]) -> SubjectInfo | None:
+    if not isinstance(raw, dict):
+        problems.append("'subject' must be an object with height_m and mass_kg")
+        return None
+    try:
+        height, mass = float(raw["height_m"]), float(raw["mass_kg"])
+    except (KeyError, TypeError, ValueError):
+        problems.append("subject needs numeric 'height_m' (metres) and 'mass_kg' (kilograms)")
+        return None
+    if not HEIGHT_RANGE_M[0] <= height <= HEIGHT_RANGE_M[1]:
+        problems.append(f"subject.height_m {height} is outside {HEIGHT_RANGE_M} (metres?)")
+    if not MASS_RANGE_KG[0] <= mass <= MASS_RANGE_KG[1]:
+        problems.append(f"subject.mass_kg {mass} is outside {MASS_RANGE_KG} (kilograms?)")
+    return SubjectInfo(height, mass, raw.get("sex"))
+
+
+def _cameras(raw: Any, root: Path, problems: list[str]) -> tuple[Camera, ...]:
+    try:
+        if isinstance(raw, str):
+            path = root / raw
+            if not path.is_file():
+                problems.append(f"calibration file {raw} does not exist")
+                return ()
+            return tuple(load_cameras(path))
+        if isinstance(raw, dict):
+            return tuple(cameras_from_dict(raw, source="session.json calibration"))
+    except PipelineError as exc:
+        problems.append(f"calibration: {exc}")
+        return ()
+    problems.append("'calibration' must be a file path or an object with 'cameras'")
+    return ()
+
+
+def _trial(raw: Any, i: int, root: Path, cams: tuple[str, ...], problems: list[str]):
+    if not isinstance(raw, dict) or not isinstance(raw.get("name"), str):
+        problems.append(f"trials[{i}] needs a 'name'")
+        return None
+    name = raw["name"]
+    kind = raw.get("kind")
+    if kind not in ("static", "dynamic"):
+        problems.append(f"trial {name!r}: kind must be 'static' or 'dynamic', got {kind!r}")
+    given = [k for k in ("videos", "keypoints") if k in raw]
+    if len(given) != 1 or not isinstance(raw[given[0]], dict):
+        problems.append(f"trial {name!r}: give exactly one of 'videos' or 'keypoints' per camera")
+        return None
+    source_kind = given[0]
+    sources: dict[str, Path] = {}
+    for cam, rel in raw[source_kind].items():
+        path = root / str(rel)
+        if cams and cam not in cams:
+            problems.append(
+                f"trial {name!r}: camera {cam!r} is not in the calibration ({', '.join(cams)})"
+            )
+        elif not path.exists():
+            problems.append(f"trial {name!r}: {source_kind[:-1]} for {cam} not found: {rel}")
+        sources[cam] = path
+    missing = [c for c in cams if c not in sources]
+    if missing:
+        problems.append(f"trial {name!r}: no {source_kind[:-1]} for camera(s) {', '.join(missing)}")
+    if len(sources) < 2:
+        problems.append(f"trial {name!r}: needs at least two cameras, has {len(sources)}")
+    return TrialSpec(name, kind, sources, source_kind)
+
+
+def load_session(session_dir: Path | str) -> Session:
+    """Read and validate ``session_dir/session.json``; raises SessionError listing all problems."""
+    root = Path(session_dir).resolve()
+    path = root / "session.json"
+    if not path.is_file():
+        raise SessionError(path, ["session.json not found; see the README for the layout"])
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise SessionError(path, [f"not valid JSON ({exc})"]) from exc
+    problems: list[str] = []
+    if not isinstance(doc, dict) or doc.get("format") != SESSION_FORMAT:
+        raise SessionError(path, [f"'format' must be {SESSION_FORMAT!r}"])
+    subject = _subject(doc.get("subject"), problems)
+    cameras = _cameras(doc.get("calibration"), root, problems)
+    names = tuple(c.name for c in cameras)
+    trials = []
+    raw_trials = doc.get("trials")
+    if not isinstance(raw_trials, list) or not raw_trials:
+        problems.append("'trials' must be a non-empty list")
+        raw_trials = []
+    for i, raw in enumerate(raw_trials):
+        trial = _trial(raw, i, root, names, problems)
+        if trial is not None:
+            trials.append(trial)
+    seen = [t.name for t in trials]
+    dupes = sorted({n for n in seen if seen.count(n) > 1})
+    if dupes:
+        problems.append(f"trial names must be unique: {', '.join(dupes)}")
+    if trials and not any(t.kind == "static" for t in trials):
+        problems.append("no static trial: record the subject standing still for scaling")
+    if sum(t.kind == "static" for t in trials) > 1:
+        problems.append("more than one static trial; keep one")
+    if problems or subject is None:
+        raise SessionError(path, problems)
+    return Session(root, subject, cameras, tuple(trials))

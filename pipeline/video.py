@@ -1,0 +1,80 @@
+"""Reading calibrated videos: probe, frames, and phone rotation metadata."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline.errors import PipelineError
+
+
+class VideoError(PipelineError):
+    """A video cannot be opened, decoded, or does not match its camera's calibration."""
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    fps: float
+    frame_count: int
+    width: int
+    height: int
+    #: Rotation from the container metadata (phones), already applied to decoded frames.
+    rotation_deg: int
+
+
+def probe_video(path: Path | str, camera: str = "video") -> VideoInfo:
+    """Open ``path`` and decode its first frame; sizes are those of the decoded (rotated) frames."""
+    path = Path(path)
+    if not path.is_file():
+        raise VideoError(f"{camera}: video {path} does not exist")
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            raise VideoError(f"{camera}: {path.name} is not a video OpenCV can open")
+        cap.set(cv2.CAP_PROP_ORIENTATION_AUTO, 1)
+        fps = float(cap.get(cv2.CAP_PROP_FPS))
+        count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        rotation = int(cap.get(cv2.CAP_PROP_ORIENTATION_META)) % 360
+        ok, frame = cap.read()
+    finally:
+        cap.release()
+    if not ok or frame is None:
+        raise VideoError(f"{camera}: {path.name} has no decodable frame (corrupt or truncated?)")
+    if not 1.0 <= fps <= 1000.0:
+        raise VideoError(f"{camera}: {path.name} reports {fps:g} fps; expected 1–1000")
+    if count <= 0:
+        raise VideoError(f"{camera}: {path.name} reports no frames")
+    return VideoInfo(fps, count, int(frame.shape[1]), int(frame.shape[0]), rotation)
+
+
+def check_matches_calibration(info: VideoInfo, image_size: tuple[int, int], camera: str) -> None:
+    """The decoded frames must have the calibrated size: a rotated phone video that was
+    calibrated in the other orientation would triangulate garbage."""
+    if (info.width, info.height) == tuple(image_size):
+        return
+    turned = (
+        f" after applying its {info.rotation_deg}° rotation metadata" if info.rotation_deg else ""
+    )
+    raise VideoError(
+        f"{camera}: video frames are {info.width}x{info.height}{turned}, but the camera was "
+        f"calibrated at {image_size[0]}x{image_size[1]}; record and calibrate with the phone "
+        "in the same orientation and resolution"
+    )
+
+
+def read_frames(path: Path | str) -> Iterator[np.ndarray]:
+    """Decoded BGR frames, rotated as the container metadata says."""
+    cap = cv2.VideoCapture(str(path))
+    cap.set(cv2.CAP_PROP_ORIENTATION_AUTO, 1)
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                return
+            yield frame
+    finally:
+        cap.release()
