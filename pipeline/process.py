@@ -195,10 +195,16 @@ def step_scaling(session: Session, out: Path) -> dict[str, Any]:
     }
 
 
-def step_ik(session: Session, trial: TrialSpec, out: Path) -> dict[str, Any]:
-    """``markers.trc`` + the scaled model -> ``kinematics.mot`` and its marker errors."""
+def scaled_model_path(out: Path) -> Path:
+    return model_dir(out) / "scaled_lstm.osim"
+
+
+def step_ik(
+    session: Session, trial: TrialSpec, out: Path, model: Path | None = None
+) -> dict[str, Any]:
+    """``markers.trc`` + the scaled model (default: this output's) -> ``kinematics.mot``."""
     tdir = trial_dir(out, trial)
-    model = model_dir(out) / "scaled_lstm.osim"
+    model = model or scaled_model_path(out)
     if not model.is_file():
         raise PipelineError(f"trial {trial.name}: no scaled model yet; the static trial failed")
     res = run_ik(model, read_trc(tdir / "markers.trc"), tdir, name="kinematics")
