@@ -1,0 +1,44 @@
+"""Calibration documents as the API accepts them: checked by `pipeline.camera`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from pipeline.camera import cameras_from_dict
+from pipeline.geometry_errors import CalibrationError
+
+MAX_CAMERA_NAME = 64  # uploads.camera is VARCHAR(64)
+
+
+def _has_nul(value: Any) -> bool:
+    # PostgreSQL's JSONB refuses \u0000; catch it here rather than as a database error.
+    if isinstance(value, str):
+        return "\x00" in value
+    if isinstance(value, Mapping):
+        return any(_has_nul(k) or _has_nul(v) for k, v in value.items())
+    if isinstance(value, list):
+        return any(_has_nul(v) for v in value)
+    return False
+
+
+def validate_calibration(doc: dict[str, Any]) -> dict[str, Any]:
+    """`doc` unchanged if `cameras_from_dict` accepts it; CalibrationError (422) naming the
+    camera and field otherwise."""
+    cameras = cameras_from_dict(doc, "calibration")
+    for camera in cameras:
+        if len(camera.name) > MAX_CAMERA_NAME:
+            raise CalibrationError(
+                f"calibration: camera {camera.name[:20]!r}...: field 'name' is longer than "
+                f"{MAX_CAMERA_NAME} characters"
+            )
+    if _has_nul(doc):
+        raise CalibrationError("calibration: a string contains a NUL character")
+    return doc
+
+
+def camera_names(calibration: Mapping[str, Any] | None) -> list[str]:
+    """The camera names of a stored (already validated) calibration, in document order."""
+    if not calibration:
+        return []
+    return [str(entry["name"]) for entry in calibration.get("cameras", [])]

@@ -1,0 +1,172 @@
+"""Dependencies shared by the routers: settings, database session, store, dispatcher, the
+current user, paging, and the ownership checks (another user's id answers 404)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Path, Query, Request, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from services.api.dispatch import Dispatcher
+from services.api.errors import ApiError, not_found
+from services.api.schemas.common import MAX_ID
+from services.db import accounts, batches, capture, runs, subjects
+from services.db.models import Artifact, Batch, CaptureSession, Run, Subject, Trial, User
+from services.db.paging import MAX_LIMIT
+from services.db.session import get_sessionmaker
+from services.settings import Settings
+from services.storage import ArtifactStore
+
+
+def get_settings_dep(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+
+
+def get_db(settings: SettingsDep) -> Iterator[Session]:
+    """One session per request. CRUD functions flush; routes commit what they change."""
+    with get_sessionmaker(settings.database_url)() as session:
+        yield session
+
+
+SessionDep = Annotated[Session, Depends(get_db)]
+
+
+def get_store(request: Request) -> ArtifactStore:
+    return request.app.state.store
+
+
+StoreDep = Annotated[ArtifactStore, Depends(get_store)]
+
+
+def get_dispatcher(request: Request) -> Dispatcher:
+    return request.app.state.dispatcher
+
+
+DispatcherDep = Annotated[Dispatcher, Depends(get_dispatcher)]
+
+
+# --- auth ---------------------------------------------------------------------------------
+
+_bearer = HTTPBearer(auto_error=False, description="an API token: `Authorization: Bearer mf_...`")
+
+
+def _unauthorized(message: str) -> ApiError:
+    return ApiError(
+        status.HTTP_401_UNAUTHORIZED,
+        "authorization",
+        message,
+        headers={"WWW-Authenticate": "Bearer"},
+    )
+
+
+def get_current_user(
+    db: SessionDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+) -> User:
+    if credentials is None:
+        raise _unauthorized("missing bearer token (send `Authorization: Bearer <token>`)")
+    user = accounts.authenticate_token(db, credentials.credentials)
+    if user is None:
+        raise _unauthorized("invalid or revoked token")
+    db.commit()  # keep the token's last_used_at
+    return user
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def get_admin(user: CurrentUser) -> User:
+    if not user.is_admin:
+        raise ApiError(status.HTTP_403_FORBIDDEN, "authorization", "admins only")
+    return user
+
+
+AdminUser = Annotated[User, Depends(get_admin)]
+
+
+def require_admin_for(user: User, field: str) -> None:
+    """403 unless `user` is an admin; `field` names the option that needs it."""
+    if not user.is_admin:
+        raise ApiError(status.HTTP_403_FORBIDDEN, field, "only admins may set this")
+
+
+# --- paging -------------------------------------------------------------------------------
+
+
+class Paging:
+    def __init__(
+        self,
+        skip: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
+        limit: Annotated[int, Query(ge=1, le=MAX_LIMIT)] = 100,
+    ) -> None:
+        self.offset = skip
+        self.limit = limit
+
+
+PagingDep = Annotated[Paging, Depends()]
+
+
+# --- ownership ----------------------------------------------------------------------------
+
+PathId = Annotated[int, Path(ge=1, le=MAX_ID)]
+
+
+def owned_subject(subject_id: PathId, db: SessionDep, user: CurrentUser) -> Subject:
+    subject = subjects.get_owned_subject(db, owner_id=user.id, subject_id=subject_id)
+    if subject is None:
+        raise not_found("subject", subject_id)
+    return subject
+
+
+def owned_session(session_id: PathId, db: SessionDep, user: CurrentUser) -> CaptureSession:
+    session = capture.get_owned_session(db, owner_id=user.id, session_id=session_id)
+    if session is None:
+        raise not_found("session", session_id)
+    return session
+
+
+def owned_trial(trial_id: PathId, db: SessionDep, user: CurrentUser) -> Trial:
+    trial = capture.get_owned_trial(db, owner_id=user.id, trial_id=trial_id)
+    if trial is None:
+        raise not_found("trial", trial_id)
+    return trial
+
+
+def owned_run(run_id: PathId, db: SessionDep, user: CurrentUser) -> Run:
+    run = runs.get_owned_run(db, owner_id=user.id, run_id=run_id)
+    if run is None:
+        raise not_found("run", run_id)
+    return run
+
+
+def owned_artifact(artifact_id: PathId, db: SessionDep, user: CurrentUser) -> Artifact:
+    artifact = db.get(Artifact, artifact_id)
+    if artifact is None or runs.get_owned_run(db, owner_id=user.id, run_id=artifact.run_id) is None:
+        raise not_found("artifact", artifact_id)
+    return artifact
+
+
+def visible_batch(batch_id: PathId, db: SessionDep, user: CurrentUser) -> Batch:
+    """The user's batch; admins see every batch."""
+    batch = (
+        db.get(Batch, batch_id)
+        if user.is_admin
+        else batches.get_owned_batch(db, owner_id=user.id, batch_id=batch_id)
+    )
+    if batch is None:
+        raise not_found("batch", batch_id)
+    return batch
+
+
+OwnedSubject = Annotated[Subject, Depends(owned_subject)]
+OwnedSession = Annotated[CaptureSession, Depends(owned_session)]
+OwnedTrial = Annotated[Trial, Depends(owned_trial)]
+OwnedRun = Annotated[Run, Depends(owned_run)]
+OwnedArtifact = Annotated[Artifact, Depends(owned_artifact)]
+VisibleBatch = Annotated[Batch, Depends(visible_batch)]

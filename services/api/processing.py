@@ -1,0 +1,195 @@
+"""Turning a request to process trials into queued Runs, and handing them to the queue.
+
+Run settings are the overrides resolved against the pipeline's defaults, so every Run
+stores the whole config it was made with:
+`{"enhancer": str, "filter_cutoff_hz": float, "cameras": [str, ...]}`.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import logging
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import Any
+
+from fastapi import status
+from sqlalchemy.orm import Session
+
+from models.registry import load_registry
+from services.api.calibration import camera_names
+from services.api.dispatch import Dispatcher, DispatchError
+from services.api.errors import ApiError
+from services.api.schemas.runs import RunOverrides
+from services.db import capture, runs
+from services.db.enums import RunStatus, TrialStatus
+from services.db.models import Run, Trial
+
+log = logging.getLogger(__name__)
+
+MIN_CAMERAS = 2  # triangulation needs two views
+BUSY = frozenset({TrialStatus.QUEUED, TrialStatus.PROCESSING})
+READY = frozenset({TrialStatus.UPLOADED, TrialStatus.DONE, TrialStatus.FAILED})
+
+
+@lru_cache(maxsize=1)
+def pipeline_version() -> str:
+    try:
+        return importlib.metadata.version("markerflow")
+    except importlib.metadata.PackageNotFoundError:
+        return "0+unknown"
+
+
+@lru_cache(maxsize=1)
+def pipeline_defaults() -> tuple[str, float]:
+    """(default enhancer, default filter cutoff in Hz), from the pipeline's own configs."""
+    # Imported here: they pull in onnxruntime and scipy, which the API needs for nothing else.
+    from pipeline.enhancer import DEFAULT_ENHANCER
+    from pipeline.filtering import FilterConfig
+
+    return DEFAULT_ENHANCER, FilterConfig().cutoff_hz
+
+
+def check_enhancer(name: str, field: str = "enhancer") -> str:
+    """The version of the registered enhancer `name`; 422 listing the known ones if none."""
+    for entry in load_registry().of_kind("enhancer"):
+        if entry.name == name:
+            return entry.version
+    known = sorted(e.name for e in load_registry().of_kind("enhancer"))
+    raise ApiError(
+        status.HTTP_422_UNPROCESSABLE_CONTENT, field, f"unknown enhancer {name!r}; known: {known}"
+    )
+
+
+def resolve_settings(
+    overrides: RunOverrides, calibration_cameras: Sequence[str], *, field_prefix: str = ""
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(settings, model_versions) for one trial, or 422 naming the bad override."""
+    default_enhancer, default_cutoff_hz = pipeline_defaults()
+    enhancer = overrides.enhancer or default_enhancer
+    version = check_enhancer(enhancer, f"{field_prefix}enhancer")
+    cameras = list(calibration_cameras)
+    if not cameras:
+        raise ApiError(
+            status.HTTP_422_UNPROCESSABLE_CONTENT, "calibration", "the session has no calibration"
+        )
+    if overrides.cameras is not None:
+        unknown = sorted(set(overrides.cameras) - set(cameras))
+        if unknown:
+            raise ApiError(
+                status.HTTP_422_UNPROCESSABLE_CONTENT,
+                f"{field_prefix}cameras",
+                f"unknown camera(s) {unknown}; this session's cameras are {cameras}",
+            )
+        cameras = [name for name in cameras if name in set(overrides.cameras)]
+    if len(cameras) < MIN_CAMERAS:
+        raise ApiError(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            f"{field_prefix}cameras",
+            f"at least {MIN_CAMERAS} cameras are needed to triangulate, got {cameras}",
+        )
+    cutoff = overrides.filter_cutoff_hz
+    settings = {
+        "enhancer": enhancer,
+        "filter_cutoff_hz": float(cutoff if cutoff is not None else default_cutoff_hz),
+        "cameras": cameras,
+    }
+    return settings, {"enhancer": {"name": enhancer, "version": version}}
+
+
+def not_ready_reason(db: Session, trial: Trial, cameras: Sequence[str]) -> str | None:
+    """Why `trial` cannot be queued with these cameras now, or None if it can."""
+    if trial.status in BUSY:
+        return f"trial {trial.id} is already {trial.status.value}"
+    uploaded = {u.camera for u in capture.list_uploads(db, trial_id=trial.id)}
+    missing = [name for name in cameras if name not in uploaded]
+    if missing:
+        return f"trial {trial.id} has no upload for camera(s) {missing}"
+    if trial.status not in READY:
+        return f"trial {trial.id} is {trial.status.value}"
+    return None
+
+
+def lock_trial(db: Session, trial: Trial) -> Trial:
+    # Row lock on PostgreSQL so two process requests cannot both queue the trial.
+    db.refresh(trial, with_for_update=True)
+    return trial
+
+
+def queue_trial(
+    db: Session,
+    trial: Trial,
+    *,
+    settings: dict[str, Any],
+    model_versions: dict[str, Any],
+    batch_id: int | None = None,
+) -> Run:
+    """A new Run for the trial, made its current run at once, and the trial queued.
+
+    The caller has checked `not_ready_reason`; old runs and their artifacts are kept.
+    """
+    run = runs.create_run(
+        db,
+        trial,
+        pipeline_version=pipeline_version(),
+        model_versions=model_versions,
+        settings=settings,
+        batch_id=batch_id,
+    )
+    capture.set_trial_status(db, trial, TrialStatus.QUEUED)
+    return run
+
+
+def dispatch_runs(db: Session, dispatcher: Dispatcher, queued: Sequence[Run]) -> dict[int, str]:
+    """Enqueue committed runs; {run_id: task_id}. Runs the queue refuses are marked failed
+    (and their trials), committed, and answered with 503 once the rest are enqueued."""
+    task_ids: dict[int, str] = {}
+    refused: list[tuple[Run, DispatchError]] = []
+    for run in queued:
+        try:
+            task_ids[run.id] = dispatcher.enqueue_run(run.id)
+        except DispatchError as exc:
+            log.error("could not enqueue run %s: %s", run.id, exc)
+            refused.append((run, exc))
+    if not refused:
+        return task_ids
+    for run, exc in refused:
+        runs.finish_run(db, run, error_type="DispatchError", error_message=str(exc))
+        trial = db.get(Trial, run.trial_id)
+        if trial is not None and trial.status == TrialStatus.QUEUED:
+            capture.set_trial_status(db, trial, TrialStatus.FAILED)
+    db.commit()
+    ids = [run.id for run, _ in refused]
+    raise ApiError(
+        status.HTTP_503_SERVICE_UNAVAILABLE,
+        None,
+        f"the task queue refused run(s) {ids}: {refused[0][1]}; they are marked failed, "
+        "retry them with POST /api/v1/runs/{id}/retry",
+    )
+
+
+def requeue(db: Session, run: Run) -> Run:
+    """Queue a failed run again (the trial's current one), resuming at its first step not done."""
+    trial = lock_trial(db, db.get_one(Trial, run.trial_id))
+    if run.status != RunStatus.FAILED:
+        raise ApiError(
+            status.HTTP_409_CONFLICT, "status", f"run {run.id} is {run.status.value}, not failed"
+        )
+    if trial.current_run_id != run.id:
+        raise ApiError(
+            status.HTTP_409_CONFLICT,
+            "run_id",
+            f"run {run.id} is not trial {trial.id}'s current run ({trial.current_run_id}); "
+            "process the trial again instead",
+        )
+    if trial.status in BUSY:
+        raise ApiError(
+            status.HTTP_409_CONFLICT, "status", f"trial {trial.id} is already {trial.status.value}"
+        )
+    runs.requeue_run(db, run)
+    capture.set_trial_status(db, trial, TrialStatus.QUEUED)
+    return run
+
+
+def session_cameras(trial: Trial) -> list[str]:
+    return camera_names(trial.session.calibration)

@@ -1,0 +1,36 @@
+"""The current user's API tokens: issue (shown once), list, revoke."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Response, status
+
+from services.api.deps import CurrentUser, PathId, SessionDep
+from services.api.errors import not_found
+from services.api.schemas.common import Page
+from services.api.schemas.users import TokenCreate, TokenIssued, TokenPublic
+from services.db import accounts
+
+router = APIRouter(prefix="/auth", tags=["auth"])
+
+
+@router.post("/tokens", response_model=TokenIssued, status_code=status.HTTP_201_CREATED)
+def create_token(body: TokenCreate, user: CurrentUser, db: SessionDep) -> TokenIssued:
+    issued = accounts.create_token(db, user, name=body.name)
+    db.commit()
+    return TokenIssued(
+        **TokenPublic.model_validate(issued.token).model_dump(), token=issued.plaintext
+    )
+
+
+@router.get("/tokens", response_model=Page[TokenPublic])
+def list_tokens(user: CurrentUser, db: SessionDep) -> Page[TokenPublic]:
+    data = [TokenPublic.model_validate(t) for t in accounts.list_tokens(db, user_id=user.id)]
+    return Page(data=data, count=len(data))
+
+
+@router.delete("/tokens/{token_id}", status_code=status.HTTP_204_NO_CONTENT)
+def revoke_token(token_id: PathId, user: CurrentUser, db: SessionDep) -> Response:
+    if not accounts.revoke_token(db, user_id=user.id, token_id=token_id):
+        raise not_found("token", token_id)
+    db.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -1,0 +1,166 @@
+"""Runs: processing a trial (or a whole session), following its steps, retrying it."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from datetime import datetime
+from typing import Annotated
+
+from fastapi import APIRouter, Body, Query, status
+from sqlalchemy import select
+from sqlalchemy.orm import Session, selectinload
+
+from services.api.deps import (
+    CurrentUser,
+    DispatcherDep,
+    OwnedRun,
+    OwnedSession,
+    OwnedTrial,
+    PagingDep,
+    SessionDep,
+)
+from services.api.errors import ApiError
+from services.api.processing import (
+    dispatch_runs,
+    lock_trial,
+    not_ready_reason,
+    queue_trial,
+    requeue,
+    resolve_settings,
+    session_cameras,
+)
+from services.api.schemas.common import Id, Page
+from services.api.schemas.runs import RunOverrides, RunPublic, RunQueued
+from services.db import runs
+from services.db.enums import RunStatus
+from services.db.models import Run, Trial
+
+router = APIRouter(tags=["runs"])
+
+OverridesBody = Annotated[RunOverrides | None, Body()]
+
+
+def with_steps(db: Session, page: Sequence[Run]) -> list[Run]:
+    """Load the steps of many runs in one query, keeping their order."""
+    ids = [run.id for run in page]
+    if ids:
+        db.scalars(select(Run).where(Run.id.in_(ids)).options(selectinload(Run.steps))).all()
+    return list(page)
+
+
+def _queued(run: Run, task_id: str) -> RunQueued:
+    return RunQueued(**RunPublic.model_validate(run).model_dump(), task_id=task_id)
+
+
+def _queue(db: Session, trial: Trial, overrides: RunOverrides) -> Run:
+    settings, model_versions = resolve_settings(overrides, session_cameras(trial))
+    lock_trial(db, trial)
+    reason = not_ready_reason(db, trial, settings["cameras"])
+    if reason is not None:
+        raise ApiError(status.HTTP_409_CONFLICT, "status", reason)
+    return queue_trial(db, trial, settings=settings, model_versions=model_versions)
+
+
+@router.post(
+    "/trials/{trial_id}/process", response_model=RunQueued, status_code=status.HTTP_202_ACCEPTED
+)
+def process_trial(
+    trial: OwnedTrial, db: SessionDep, dispatcher: DispatcherDep, body: OverridesBody = None
+) -> RunQueued:
+    """Queue a new run of the trial (made its current run now; older runs are kept).
+    409 while the trial is queued or processing, or lacks an upload for a camera."""
+    run = _queue(db, trial, body or RunOverrides())
+    db.commit()
+    task_ids = dispatch_runs(db, dispatcher, [run])
+    return _queued(run, task_ids[run.id])
+
+
+@router.post(
+    "/sessions/{session_id}/process",
+    response_model=Page[RunQueued],
+    status_code=status.HTTP_202_ACCEPTED,
+)
+def process_session(
+    session: OwnedSession, db: SessionDep, dispatcher: DispatcherDep, body: OverridesBody = None
+) -> Page[RunQueued]:
+    """Queue a run of every trial of the session, or none (409) if any trial is not ready."""
+    overrides = body or RunOverrides()
+    trials = list(
+        db.scalars(select(Trial).where(Trial.session_id == session.id).order_by(Trial.id))
+    )
+    if not trials:
+        raise ApiError(
+            status.HTTP_409_CONFLICT, "session_id", f"session {session.id} has no trials"
+        )
+    queued = [_queue(db, trial, overrides) for trial in trials]
+    db.commit()
+    task_ids = dispatch_runs(db, dispatcher, queued)
+    data = [_queued(run, task_ids[run.id]) for run in queued]
+    return Page(data=data, count=len(data))
+
+
+@router.get("/runs", response_model=Page[RunPublic])
+def list_runs(
+    user: CurrentUser,
+    db: SessionDep,
+    paging: PagingDep,
+    trial_id: Annotated[Id | None, Query()] = None,
+    batch_id: Annotated[Id | None, Query()] = None,
+    status_: Annotated[RunStatus | None, Query(alias="status")] = None,
+    created_after: Annotated[datetime | None, Query(description="timezone-aware")] = None,
+    created_before: Annotated[datetime | None, Query(description="timezone-aware")] = None,
+) -> Page[RunPublic]:
+    """The user's runs, newest first, e.g. `?status=failed` or `?batch_id=3`."""
+    page = runs.list_runs(
+        db,
+        owner_id=user.id,
+        trial_id=trial_id,
+        batch_id=batch_id,
+        status=status_,
+        created_after=created_after,
+        created_before=created_before,
+        offset=paging.offset,
+        limit=paging.limit,
+    )
+    data = [RunPublic.model_validate(run) for run in with_steps(db, page.data)]
+    return Page(data=data, count=page.count)
+
+
+@router.get("/runs/{run_id}", response_model=RunPublic)
+def read_run(run: OwnedRun) -> Run:
+    """The run's status and each step's status, progress, seconds and error."""
+    return run
+
+
+@router.get("/trials/{trial_id}/runs", response_model=Page[RunPublic])
+def list_trial_runs(
+    trial: OwnedTrial,
+    user: CurrentUser,
+    db: SessionDep,
+    paging: PagingDep,
+    status_: Annotated[RunStatus | None, Query(alias="status")] = None,
+    created_after: Annotated[datetime | None, Query(description="timezone-aware")] = None,
+    created_before: Annotated[datetime | None, Query(description="timezone-aware")] = None,
+) -> Page[RunPublic]:
+    page = runs.list_runs(
+        db,
+        owner_id=user.id,
+        trial_id=trial.id,
+        status=status_,
+        created_after=created_after,
+        created_before=created_before,
+        offset=paging.offset,
+        limit=paging.limit,
+    )
+    data = [RunPublic.model_validate(run) for run in with_steps(db, page.data)]
+    return Page(data=data, count=page.count)
+
+
+@router.post("/runs/{run_id}/retry", response_model=RunQueued, status_code=status.HTTP_202_ACCEPTED)
+def retry_run(run: OwnedRun, db: SessionDep, dispatcher: DispatcherDep) -> RunQueued:
+    """Queue a failed run again with the same settings; the worker resumes from its first
+    step that is not done. Only the trial's current run can be retried (409 otherwise)."""
+    requeue(db, run)
+    db.commit()
+    task_ids = dispatch_runs(db, dispatcher, [run])
+    return _queued(run, task_ids[run.id])

@@ -1,0 +1,166 @@
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+from services.api.app import create_app
+from services.api.dispatch import RecordingDispatcher
+from services.db import capture, runs
+from services.db.enums import StepName, StepStatus, TrialStatus
+from services.db.models import Run, Trial
+from services.db.session import session_scope
+from services.settings import Settings
+from services.storage import LocalArtifactStore
+from tests.services.api.factory import API, Account, Api
+
+
+def _process(api: Api, who: Account, trial_id: int, body: dict | None = None):
+    return api.client.post(f"{API}/trials/{trial_id}/process", json=body, headers=who.headers)
+
+
+def test_process_creates_a_run_and_enqueues_it(
+    api: Api, alice: Account, dispatcher: RecordingDispatcher
+) -> None:
+    session = api.session(alice)
+    trial_id = api.uploaded_trial(alice, session["id"])
+    run = api.ok(_process(api, alice, trial_id, {"filter_cutoff_hz": 8}), 202)
+    assert dispatcher.run_ids == [run["id"]] and run["task_id"].startswith("recorded-")
+    assert run["status"] == "queued" and run["trial_id"] == trial_id
+    assert run["settings"] == {
+        "enhancer": "opencap-v0.3",
+        "filter_cutoff_hz": 8.0,
+        "cameras": ["cam0", "cam1"],
+    }
+    assert run["model_versions"]["enhancer"] == {"name": "opencap-v0.3", "version": "0.3"}
+    assert [s["name"] for s in run["steps"]] == [s.value for s in StepName]
+    assert all(s["status"] == "pending" for s in run["steps"])
+    trial = api.ok(api.client.get(f"{API}/trials/{trial_id}", headers=alice.headers))
+    assert (trial["status"], trial["current_run_id"]) == ("queued", run["id"])
+
+    again = _process(api, alice, trial_id)
+    assert again.status_code == 409 and again.json()["detail"]["field"] == "status"
+    assert dispatcher.run_ids == [run["id"]]
+
+
+def test_process_validates_overrides_and_readiness(
+    api: Api, alice: Account, dispatcher: RecordingDispatcher
+) -> None:
+    session = api.session(alice)
+    trial_id = api.uploaded_trial(alice, session["id"])
+    unknown = _process(api, alice, trial_id, {"enhancer": "nope-v9"})
+    assert unknown.status_code == 422
+    assert unknown.json()["detail"]["field"] == "enhancer"
+    assert "opencap-v0.3" in unknown.json()["detail"]["message"]
+    cams = _process(api, alice, trial_id, {"cameras": ["cam0", "cam7"]})
+    assert cams.status_code == 422 and "cam7" in cams.json()["detail"]["message"]
+    one = _process(api, alice, trial_id, {"cameras": ["cam0"]})
+    assert one.status_code == 422 and one.json()["detail"]["field"] == "cameras"
+    extra = _process(api, alice, trial_id, {"cutoff": 3})
+    assert extra.status_code == 422
+    negative = _process(api, alice, trial_id, {"filter_cutoff_hz": -1})
+    assert negative.status_code == 422
+
+    bare = api.trial(alice, session["id"], name="no uploads")
+    missing = _process(api, alice, bare["id"])
+    assert missing.status_code == 409 and "cam0" in missing.json()["detail"]["message"]
+    assert dispatcher.run_ids == []
+
+
+def test_run_status_steps_and_retry(
+    api: Api, alice: Account, dispatcher: RecordingDispatcher, database_url: str
+) -> None:
+    session = api.session(alice)
+    trial_id = api.uploaded_trial(alice, session["id"])
+    run_id = api.ok(_process(api, alice, trial_id), 202)["id"]
+    early = api.client.post(f"{API}/runs/{run_id}/retry", headers=alice.headers)
+    assert early.status_code == 409
+
+    # What a worker would do: pose done, sync fails.
+    with session_scope(database_url) as db:
+        run = db.get_one(Run, run_id)
+        trial = db.get_one(Trial, trial_id)
+        capture.set_trial_status(db, trial, TrialStatus.PROCESSING)
+        runs.start_run(db, run, worker="gpu-1/7")
+        runs.update_step(db, run_id=run_id, name=StepName.POSE, status=StepStatus.RUNNING)
+        runs.update_step(db, run_id=run_id, name=StepName.POSE, status=StepStatus.DONE, seconds=4.0)
+        runs.update_step(
+            db, run_id=run_id, name=StepName.SYNC, status=StepStatus.RUNNING, progress_pct=30
+        )
+        runs.update_step(
+            db,
+            run_id=run_id,
+            name=StepName.SYNC,
+            status=StepStatus.FAILED,
+            seconds=1.5,
+            error_type="SyncError",
+            error_message="cam1: no overlap",
+        )
+        runs.finish_run(db, run, error_type="SyncError", error_message="cam1: no overlap")
+        capture.set_trial_status(db, trial, TrialStatus.FAILED)
+
+    status = api.ok(api.client.get(f"{API}/runs/{run_id}", headers=alice.headers))
+    assert (status["status"], status["error_type"], status["worker"]) == (
+        "failed",
+        "SyncError",
+        "gpu-1/7",
+    )
+    steps = {s["name"]: s for s in status["steps"]}
+    assert (steps["pose"]["status"], steps["pose"]["progress_pct"], steps["pose"]["seconds"]) == (
+        "done",
+        100.0,
+        4.0,
+    )
+    assert (
+        steps["sync"]["status"] == "failed" and steps["sync"]["error_message"] == "cam1: no overlap"
+    )
+
+    retried = api.ok(api.client.post(f"{API}/runs/{run_id}/retry", headers=alice.headers), 202)
+    assert retried["id"] == run_id and retried["status"] == "queued"
+    assert retried["error_type"] is None and retried["started_at"] is None
+    steps = {s["name"]: s for s in retried["steps"]}
+    assert steps["pose"]["status"] == "done"
+    assert steps["sync"]["status"] == "pending" and steps["sync"]["attempts"] == 1
+    assert dispatcher.run_ids == [run_id, run_id]
+    trial = api.ok(api.client.get(f"{API}/trials/{trial_id}", headers=alice.headers))
+    assert trial["status"] == "queued"
+    twice = api.client.post(f"{API}/runs/{run_id}/retry", headers=alice.headers)
+    assert twice.status_code == 409
+
+    listed = api.ok(api.client.get(f"{API}/trials/{trial_id}/runs", headers=alice.headers))
+    assert listed["count"] == 1 and listed["data"][0]["steps"][0]["name"] == "pose"
+    assert api.ok(
+        api.client.get(f"{API}/trials/{trial_id}/runs?status=done", headers=alice.headers)
+    ) == {"data": [], "count": 0}
+
+
+def test_process_session_queues_every_trial(
+    api: Api, alice: Account, dispatcher: RecordingDispatcher
+) -> None:
+    session = api.session(alice)
+    ids = [api.uploaded_trial(alice, session["id"], name=f"t{i}") for i in range(3)]
+    page = api.ok(
+        api.client.post(f"{API}/sessions/{session['id']}/process", headers=alice.headers), 202
+    )
+    assert page["count"] == 3 and sorted(r["trial_id"] for r in page["data"]) == ids
+    assert sorted(dispatcher.run_ids) == sorted(r["id"] for r in page["data"])
+    again = api.client.post(f"{API}/sessions/{session['id']}/process", headers=alice.headers)
+    assert again.status_code == 409 and len(dispatcher.run_ids) == 3
+
+
+def test_a_refused_enqueue_fails_the_run_and_answers_503(
+    settings: Settings, store: LocalArtifactStore, database_url: str
+) -> None:
+    refusing = RecordingDispatcher(fail=True)
+    with TestClient(create_app(settings, store=store, dispatcher=refusing)) as client:
+        api = Api(client, database_url)
+        alice = api.account()
+        session = api.session(alice)
+        trial_id = api.uploaded_trial(alice, session["id"])
+        response = _process(api, alice, trial_id)
+        assert response.status_code == 503
+        trial = api.ok(client.get(f"{API}/trials/{trial_id}", headers=alice.headers))
+        assert trial["status"] == "failed"
+        run = api.ok(client.get(f"{API}/runs/{trial['current_run_id']}", headers=alice.headers))
+        assert (run["status"], run["error_type"]) == ("failed", "DispatchError")
+        refusing.fail = False
+        retried = api.ok(client.post(f"{API}/runs/{run['id']}/retry", headers=alice.headers), 202)
+        assert retried["status"] == "queued" and refusing.run_ids == [run["id"]]
