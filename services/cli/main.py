@@ -41,8 +41,10 @@ def _register() -> None:
         kinematics_cmd,
         process_cmd,
         synth_cmd,
+        synth_session_cmd,
     )
 
+    synth_cmd.synth_app.command("session")(synth_session_cmd.synth_session)
     app.add_typer(synth_cmd.synth_app, name="synth")
     app.add_typer(bench_cmd.bench_app, name="bench")
     app.command("enhance")(enhance_cmd.enhance_command)
