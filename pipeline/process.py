@@ -28,14 +28,14 @@ from pipeline.markers import KEYPOINTS
 from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json, write_keypoints_npz
 from pipeline.pose.result import PoseResult
 from pipeline.session import Session, TrialSpec
-from pipeline.sync import SyncConfig, synchronize, trim_to_common_span
+from pipeline.sync import SyncConfig, synchronize_calibrated, trim_to_common_span
 from pipeline.trajectories import MarkerTrajectories
 from pipeline.triangulation import triangulate
 from pipeline.video import check_matches_calibration, probe_video, read_frames
 
 #: Versions of the algorithms, stored with every result (bump on any change of output).
 ALGORITHMS = {
-    "sync": "speed-xcorr-1",
+    "sync": "reprojection-scan-1",
     "triangulation": "weighted-dlt-1",
     "filtering": "butterworth-zero-phase-1",
     "process": "process-1",
@@ -53,7 +53,7 @@ class ProcessConfig:
     pose: str = "auto"
     enhancer: str = DEFAULT_ENHANCER
     cameras: tuple[str, ...] = ()
-    min_confidence: float = 0.3
+    min_confidence: float = 0.2
     max_reproj_px: float = 15.0
     filter: FilterConfig = field(default_factory=FilterConfig)
     sync: SyncConfig = field(default_factory=SyncConfig)
@@ -126,12 +126,10 @@ def step_triangulation(
     if not fps:
         raise PipelineError(f"trial {trial.name}: the 2D keypoints carry no frame rate")
     kps = [p.to_markerflow() for p in poses]
-    sync = synchronize(
-        [k[..., :2] for k in kps], [k[..., 2] for k in kps], config.sync, camera_names=names
-    )
+    cams = [next(c for c in session.cameras if c.name == n) for n in names]
+    sync = synchronize_calibrated(kps, cams, config.sync)
     kps = trim_to_common_span(kps, sync)
     stack = np.stack(kps)  # (C, T, 20, 3)
-    cams = [next(c for c in session.cameras if c.name == n) for n in names]
     tri = triangulate(
         stack[..., :2], stack[..., 2], cams, config.min_confidence, config.max_reproj_px
     )
@@ -142,10 +140,18 @@ def step_triangulation(
     return {
         "frames": traj.n_frames,
         "fps": fps,
+        #: Frame 0 of keypoints.trc is this frame of each camera's own recording.
+        "first_frame": {n: span[0] for n, span in zip(names, sync.common_span, strict=True)},
+        "sync_method": sync.method,
         "sync": {
-            n: {"offset_frames": o, "peak_correlation": r, "peak_margin": m}
-            for n, o, r, m in zip(
-                names, sync.offsets_frames, sync.peak_correlation, sync.peak_margin, strict=True
+            n: {"offset_frames": o, "reprojection_px": e, "margin": m, "still": st}
+            for n, o, e, m, st in zip(
+                names,
+                sync.offsets_frames,
+                sync.reprojection_px,
+                sync.peak_margin,
+                sync.still,
+                strict=True,
             )
         },
         "reprojection_px": {

@@ -68,7 +68,8 @@ class RenderConfig:
     """How disks and background look. ``texture_amplitude`` is the texture's grey-level std
     (0: plain background), ``texture_scale_px`` its blob size."""
 
-    disk_radius_m: float = 0.03
+    #: Small enough that heel/ankle and the two toes (4–6 cm apart) rarely hide each other.
+    disk_radius_m: float = 0.015
     min_radius_px: float = 3.0
     background_level: int = 96
     texture_amplitude: float = 10.0

@@ -19,8 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import correlate, correlation_lags, find_peaks
 
+from pipeline.camera import Camera
 from pipeline.errors import InputShapeError
 from pipeline.geometry_errors import SyncError
+from pipeline.triangulation import triangulate
 
 _HINT = "ask the subject to raise a hand quickly at the start of the recording"
 
@@ -55,6 +57,12 @@ class SyncResult:
     common_span: tuple[tuple[int, int], ...]
     n_frames: tuple[int, ...]
     config: SyncConfig
+    #: "speed-xcorr" (2D speed correlation) or "reprojection" (calibrated cameras).
+    method: str = "speed-xcorr"
+    #: Median two-view reprojection error at the chosen offset (reprojection method), px.
+    reprojection_px: tuple[float, ...] = ()
+    #: Cameras whose offset could not be observed because the subject stood still.
+    still: tuple[bool, ...] = ()
 
 
 def speed_signal(
@@ -173,6 +181,13 @@ def synchronize(
         margins.append(float(r[best] - second))
 
     lengths = [len(s) for s in signals]
+    spans = _common_spans(offsets, lengths, config)
+    return SyncResult(tuple(offsets), tuple(peaks), tuple(margins), spans, tuple(lengths), config)
+
+
+def _common_spans(
+    offsets: list[int], lengths: list[int], config: SyncConfig
+) -> tuple[tuple[int, int], ...]:
     start = max(-o for o in offsets)
     stop = min(n - o for n, o in zip(lengths, offsets, strict=True))
     if stop - start < config.min_overlap_frames:
@@ -180,8 +195,91 @@ def synchronize(
             f"the cameras overlap in only {max(stop - start, 0)} frames; "
             "start all recordings before the movement and stop them after it"
         )
-    spans = tuple((start + o, stop + o) for o in offsets)
-    return SyncResult(tuple(offsets), tuple(peaks), tuple(margins), spans, tuple(lengths), config)
+    return tuple((start + o, stop + o) for o in offsets)
+
+
+def _median_reprojection(
+    ref: np.ndarray,
+    other: np.ndarray,
+    cameras: Sequence[Camera],
+    lag: int,
+    config: SyncConfig,
+    max_frames: int,
+) -> float:
+    """Median two-view reprojection error (px) when ``other``'s frame ``j + lag`` is paired
+    with ``ref``'s frame ``j``; inf when they overlap too little."""
+    j0, j1 = max(0, -lag), min(len(ref), len(other) - lag)
+    if j1 - j0 < config.min_overlap_frames:
+        return np.inf
+    idx = np.unique(np.linspace(j0, j1 - 1, min(max_frames, j1 - j0)).astype(int))
+    pair = np.stack([ref[idx], other[idx + lag]])  # (2, n, K, 3)
+    tri = triangulate(pair[..., :2], pair[..., 2], cameras, config.min_confidence, None)
+    err = tri.reprojection_error_px[np.isfinite(tri.reprojection_error_px)]
+    return float(np.median(err)) if err.size >= config.min_overlap_frames else np.inf
+
+
+def synchronize_calibrated(
+    keypoints: Sequence[np.ndarray],
+    cameras: Sequence[Camera],
+    config: SyncConfig | None = None,
+    max_frames: int = 150,
+    still_ratio: float = 1.05,
+) -> SyncResult:
+    """Offsets against camera 0 from calibrated cameras: the lag whose paired frames
+    triangulate most consistently (lowest median reprojection error) wins.
+
+    keypoints[c]: ``(T_c, K, 3)`` (x, y px, confidence). Unlike speed correlation this is not
+    fooled by periodic motion such as gait. When the error barely depends on the lag (the
+    subject stood still), timing cannot matter: the offset is 0 and ``still`` is set.
+    """
+    config = config or SyncConfig()
+    if len(keypoints) != len(cameras) or len(keypoints) < 2:
+        raise InputShapeError(f"need >= 2 cameras, got {len(keypoints)} and {len(cameras)}")
+    kps = [np.asarray(k, dtype=float) for k in keypoints]
+    offsets, margins, errors, still = [0], [1.0], [0.0], [False]
+    lags = np.arange(-config.max_lag_frames, config.max_lag_frames + 1)
+    for cam, kp in zip(cameras[1:], kps[1:], strict=True):
+        pair = [cameras[0], cam]
+        curve = np.array(
+            [_median_reprojection(kps[0], kp, pair, int(lag), config, max_frames) for lag in lags]
+        )
+        if not np.isfinite(curve).any():
+            raise SyncError(
+                f"{cam.name}: too few keypoints seen by both {cameras[0].name} and {cam.name} "
+                f"at any offset within +-{config.max_lag_frames} frames; {_HINT}"
+            )
+        best = int(np.argmin(curve))
+        rivals = curve[np.abs(lags - lags[best]) > 2]
+        ratio = float(np.min(rivals) / max(curve[best], 1e-9)) if rivals.size else np.inf
+        if ratio < still_ratio:
+            offsets.append(0)
+            margins.append(ratio)
+            errors.append(float(curve[lags == 0][0]))
+            still.append(True)
+            continue
+        if abs(lags[best]) == config.max_lag_frames:
+            raise SyncError(
+                f"{cam.name}: the best offset is at the edge of the +-{config.max_lag_frames} "
+                "frame search window; raise max_lag_frames or start the recordings closer"
+            )
+        offsets.append(int(lags[best]))
+        margins.append(ratio)
+        errors.append(float(curve[best]))
+        still.append(False)
+    lengths = [len(k) for k in kps]
+    spans = _common_spans(offsets, lengths, config)
+    nan = tuple(float("nan") for _ in offsets)
+    return SyncResult(
+        tuple(offsets),
+        nan,
+        tuple(margins),
+        spans,
+        tuple(lengths),
+        config,
+        method="reprojection",
+        reprojection_px=tuple(errors),
+        still=tuple(still),
+    )
 
 
 def trim_to_common_span(arrays: Sequence[np.ndarray], result: SyncResult) -> list[np.ndarray]:

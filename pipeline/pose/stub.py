@@ -64,7 +64,8 @@ class StubConfig:
     noise_chroma: float = 4.0
     min_area_px: int = 6
     pad_px: int = 3
-    min_confidence: float = 0.35
+    #: Half-hidden disks (a toe behind the other toe, seen from 45°) score about 0.3: keep them.
+    min_confidence: float = 0.15
 
 
 def _opponent(bgr: np.ndarray) -> np.ndarray:

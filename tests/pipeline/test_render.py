@@ -75,7 +75,8 @@ def test_disks_are_the_camera_projection_scaled_by_depth(walk: MarkerTrajectorie
     np.testing.assert_allclose(uv.reshape(-1, 2), cam.project(pos.reshape(-1, 3)))
     cam_z = (pos @ cam.R.T + cam.t)[..., 2]
     np.testing.assert_allclose(depth, cam_z)
-    np.testing.assert_allclose(radius, cam.K[0, 0] * 0.03 / cam_z)  # 1280 px: above 3 px
+    expected = np.maximum(cam.K[0, 0] * RenderConfig().disk_radius_m / cam_z, 3.0)
+    np.testing.assert_allclose(radius, expected)
     small = virtual_rig(2, resolution=SIZE).cameras[0]
     assert np.nanmin(project_disks(small, pos)[1]) == 3.0  # clamped
     behind = pos.copy()
