@@ -68,3 +68,23 @@ def pose(
     argv += ["--tiny"] if tiny else []
     argv += ["--json", str(json_path)] if json_path else []
     pose_main(argv)
+
+
+@bench_app.command("pipeline")
+@friendly
+def pipeline_bench(
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write results here.")] = None,
+    quick: Annotated[bool, typer.Option(help="Static + squat, 3 s each.")] = False,
+    workdir: Annotated[Path | None, typer.Option(help="Keep the session and outputs.")] = None,
+) -> None:
+    """Synthetic two-camera video session -> stub detector -> ... -> IK, against the truth."""
+    from benchmarks.pipeline import PipelineBenchConfig, run, summary
+
+    with console.status("rendering and processing a synthetic video session"):
+        result = run(PipelineBenchConfig(quick=quick), workdir=workdir)
+    console.print(summary(result), markup=False, highlight=False, soft_wrap=True)
+    if json_path:
+        from benchmarks.accuracy import write_json
+
+        write_json(result, json_path)
+        console.print(f"wrote {json_path}")
