@@ -91,8 +91,9 @@ def triangulate(
 
     Views below ``min_confidence`` or with NaN coordinates are dropped. With 3 or more
     views, while a point's worst view error exceeds ``max_reproj_px`` (``None``: never), the
-    view whose removal leaves the smallest mean error is dropped, down to 2 views. Points
-    still above the threshold are kept; mask them with ``reprojection_error_px``.
+    view whose removal leaves the smallest mean error is dropped, down to 2 views. A point
+    whose 2 remaining views still disagree by more than the threshold is NaN: one of them is
+    a wrong detection, and there is no telling which.
     """
     pts, conf = _check_inputs(points_2d, confidence, cameras)
     C, T, K = conf.shape
@@ -145,6 +146,10 @@ def triangulate(
 
     mean_err = _mean_error(err, used)
     lost = ~solvable | ~np.isfinite(mean_err)
+    if max_reproj_px is not None:
+        # Still inconsistent with only 2 views left: no way to tell which view is wrong.
+        worst = np.where(used, err, 0.0).max(axis=1)
+        lost |= (used.sum(axis=1) == 2) & (worst > max_reproj_px)
     X[lost] = np.nan
     mean_err[lost] = np.nan
     n_views = np.where(lost, 0, used.sum(axis=1))

@@ -159,6 +159,9 @@ def detect_disks(frame: np.ndarray, config: StubConfig | None = None) -> np.ndar
             continue
         keep = comp[ky - y0, kx - x0] == best
         cx, cy = kx[keep], ky[keep]
+        h, w = frame.shape[:2]
+        if cx.min() == 0 or cy.min() == 0 or cx.max() == w - 1 or cy.max() == h - 1:
+            continue  # cut by the image edge: its centroid would be biased inwards
         found = _measure(frame, owner, cx, cy, k, cfg)
         if found[2] >= cfg.min_confidence:
             out[k] = found

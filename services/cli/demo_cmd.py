@@ -27,12 +27,40 @@ def demo(
     output: Annotated[Path, typer.Option("-o", "--output", help="Where to write.")] = Path(
         "demo-output"
     ),
+    from_keypoints: Annotated[
+        bool, typer.Option(help="Skip video: start from synthetic 3D keypoints.")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Subject and motion seed.")] = 7,
+) -> None:
+    """Synthetic two-camera videos -> pose (stub) -> sync -> DLT -> filter -> enhance -> IK."""
+    if from_keypoints:
+        keypoints_demo(output=output, seed=seed)
+        return
+    from benchmarks.pipeline import PipelineBenchConfig, run, summary
+
+    config = PipelineBenchConfig(motions=("static", "walk", "squat"), duration_s=3.0, seed=seed)
+    with console.status("rendering a two-camera session and processing it from video"):
+        result = run(config, workdir=output)
+    console.print(summary(result), markup=False, highlight=False, soft_wrap=True)
+    root = output / "session"
+    console.print(
+        f"\nSession (videos, calibration.json, session.json): {root}\n"
+        f"Results per trial (keypoints.trc, markers.trc, kinematics.mot, report.json): "
+        f"{root}/output/\nScaled model: {root}/output/model/scaled_lstm.osim\n"
+        f"Re-run it yourself: markerflow process {root} --pose stub"
+    )
+
+
+def keypoints_demo(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Where to write.")] = Path(
+        "demo-output"
+    ),
     motion: Annotated[str, typer.Option(help="Library motion for the dynamic trial.")] = "walk",
     seed: Annotated[int, typer.Option(help="Subject and motion seed.")] = 7,
     noise_mm: Annotated[float, typer.Option(help="Keypoint noise, std per axis.")] = 18.0,
     enhancer: Annotated[str, typer.Option(help="Registry enhancer.")] = DEFAULT_ENHANCER,
 ) -> None:
-    """Synthetic subject -> keypoints (with noise) -> enhanced markers -> scaled model -> IK."""
+    """Synthetic subject -> 3D keypoints (with noise) -> enhanced markers -> scaled model -> IK."""
     seconds: dict[str, float] = {}
     with step_progress() as bar:
         task = bar.add_task(STEPS[0], total=len(STEPS))

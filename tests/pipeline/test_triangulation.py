@@ -115,3 +115,15 @@ def test_speed_600_frames_20_keypoints() -> None:
     assert result.points.shape == (600, 20, 3)
     assert not result.views_used[3, ::10, ::5].any() and (result.n_views < 4).sum() == 240
     assert elapsed < 1.0, f"{elapsed:.3f} s"
+
+
+def test_two_views_that_disagree_give_nan() -> None:
+    """A wrong detection in one of only two views cannot be voted out: the point is dropped."""
+    _, pts, conf, cams = scene(2)
+    pts = pts.copy()
+    pts[1, 0, 0] += 60.0  # one keypoint of one frame wrong by 60 px in camera 1
+    tri = triangulate(pts, conf, cams, max_reproj_px=15.0)
+    assert np.isnan(tri.points[0, 0]).all() and tri.n_views[0, 0] == 0
+    assert np.isfinite(tri.points[0, 1:]).all() and np.isfinite(tri.points[1:]).all()
+    kept = triangulate(pts, conf, cams, max_reproj_px=None)
+    assert np.isfinite(kept.points[0, 0]).all() and kept.reprojection_error_px[0, 0] > 15.0
