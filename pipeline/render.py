@@ -34,10 +34,11 @@ import cv2
 import numpy as np
 
 from pipeline.camera import Camera
-from pipeline.errors import InputShapeError, PipelineError
+from pipeline.errors import InputShapeError
 from pipeline.markers import KEYPOINTS
 from pipeline.rig import RigSpec
 from pipeline.trajectories import MarkerTrajectories
+from pipeline.video import VideoError
 
 RENDERER_VERSION: Final[str] = "disks-1"
 FOURCC: Final[str] = "mp4v"
@@ -57,10 +58,6 @@ def _palette() -> np.ndarray:
 
 #: ``(20, 3)`` BGR uint8 colour of each keypoint's disk, in KEYPOINTS order.
 PALETTE_BGR: Final[np.ndarray] = _palette()
-
-
-class VideoError(PipelineError):
-    """A video cannot be written or read (codec missing, unreadable file)."""
 
 
 @dataclass(frozen=True)
@@ -86,7 +83,7 @@ class RenderConfig:
 
 
 @dataclass(frozen=True)
-class VideoInfo:
+class RenderedVideo:
     path: Path
     n_frames: int
     fps: float
@@ -218,7 +215,7 @@ def write_video(
     fps: float,
     size: tuple[int, int],
     on_frame: Callable[[], None] | None = None,
-) -> VideoInfo:
+) -> RenderedVideo:
     """Encode ``(h, w, 3)`` BGR frames to an mp4v MP4 at ``path`` (temporary name, renamed)."""
     path = Path(path)
     if size[0] % 2 or size[1] % 2:
@@ -243,7 +240,7 @@ def write_video(
     finally:
         writer.release()
         tmp.unlink(missing_ok=True)
-    return VideoInfo(path, n, float(fps), (int(size[0]), int(size[1])))
+    return RenderedVideo(path, n, float(fps), (int(size[0]), int(size[1])))
 
 
 def render_rig(
@@ -253,7 +250,7 @@ def render_rig(
     seed: int = 0,
     config: RenderConfig | None = None,
     on_video: Callable[[str], None] | None = None,
-) -> dict[str, VideoInfo]:
+) -> dict[str, RenderedVideo]:
     """``out_dir/<camera>.mp4`` for every camera of ``rig``, each with its offset applied and
     its own background texture (from ``seed`` and the camera's index); ``on_video(camera)``
     is called after each file is written."""
@@ -267,40 +264,6 @@ def render_rig(
         if on_video is not None:
             on_video(camera.name)
     return out
-
-
-def video_info(path: Path | str) -> VideoInfo:
-    """Frame count, fps and size of a video file, as its container reports them."""
-    cap = _open(path)
-    try:
-        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-        size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
-        return VideoInfo(Path(path), n, float(cap.get(cv2.CAP_PROP_FPS)), size)
-    finally:
-        cap.release()
-
-
-def read_video(path: Path | str) -> Iterator[np.ndarray]:
-    """The ``(h, w, 3)`` BGR uint8 frames of a video file, in order, lazily."""
-    cap = _open(path)
-    try:
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                return
-            yield frame
-    finally:
-        cap.release()
-
-
-def _open(path: Path | str) -> cv2.VideoCapture:
-    if not Path(path).is_file():
-        raise VideoError(f"no video file at {path}")
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        cap.release()
-        raise VideoError(f"OpenCV cannot open {path} as a video")
-    return cap
 
 
 def disk_overlaps(

@@ -30,7 +30,7 @@ def probe_video(path: Path | str, camera: str = "video") -> VideoInfo:
     """Open ``path`` and decode its first frame; sizes are those of the decoded (rotated) frames."""
     path = Path(path)
     if not path.is_file():
-        raise VideoError(f"{camera}: video {path} does not exist")
+        raise VideoError(f"{camera}: no video file at {path}")
     cap = cv2.VideoCapture(str(path))
     try:
         if not cap.isOpened():
@@ -67,8 +67,13 @@ def check_matches_calibration(info: VideoInfo, image_size: tuple[int, int], came
 
 
 def read_frames(path: Path | str) -> Iterator[np.ndarray]:
-    """Decoded BGR frames, rotated as the container metadata says."""
+    """Decoded BGR frames, rotated as the container metadata says, lazily."""
+    if not Path(path).is_file():
+        raise VideoError(f"no video file at {path}")
     cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        cap.release()
+        raise VideoError(f"OpenCV cannot open {path} as a video")
     cap.set(cv2.CAP_PROP_ORIENTATION_AUTO, 1)
     try:
         while True:

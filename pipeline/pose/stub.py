@@ -42,7 +42,8 @@ from pipeline.markers import KEYPOINTS, ROOT
 from pipeline.pose.errors import FrameError
 from pipeline.pose.layouts import BODY_25
 from pipeline.pose.result import PoseResult
-from pipeline.render import PALETTE_BGR, read_video, video_info
+from pipeline.render import PALETTE_BGR
+from pipeline.video import probe_video, read_frames
 
 STUB_VERSION: Final[str] = "stub-disks-1"
 #: BODY_25 index of each of the 20 KEYPOINTS.
@@ -218,8 +219,8 @@ class StubDetector:
 
     def estimate_video(self, path: Path | str) -> PoseResult:
         """Every frame of a video file, with the file's fps."""
-        info = video_info(path)
-        result = self.estimate(read_video(path), fps=info.fps)
+        info = probe_video(path)
+        result = self.estimate(read_frames(path), fps=info.fps)
         return PoseResult(
             result.keypoints, BODY_25, f"{STUB_VERSION}:{path}", info.fps, result.boxes
         )

@@ -10,21 +10,19 @@ from pipeline.markers import KEYPOINTS
 from pipeline.render import (
     PALETTE_BGR,
     RenderConfig,
-    VideoError,
     background_image,
     draw_disks,
     keypoint_positions,
     project_disks,
-    read_video,
     render_frames,
     render_rig,
     truth_indices,
-    video_info,
     write_video,
 )
 from pipeline.rig import virtual_rig
 from pipeline.synthetic import synthesize_trial
 from pipeline.trajectories import MarkerTrajectories
+from pipeline.video import VideoError, probe_video, read_frames
 
 SIZE = (320, 180)
 
@@ -109,9 +107,10 @@ def test_render_rig_writes_mp4_files_with_offsets(tmp_path: Path, walk) -> None:
         assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(60.0)
         assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == walk.n_frames + offset
         cap.release()
-        frames = list(read_video(path))
+        frames = list(read_frames(path))
         assert len(frames) == walk.n_frames + offset and frames[0].shape == (180, 320, 3)
-        assert video_info(path).size == SIZE
+        info = probe_video(path)
+        assert (info.width, info.height) == SIZE
     assert not list(tmp_path.glob(".*"))  # no temporary files left
 
 
@@ -128,10 +127,10 @@ def test_rendered_frames_are_lazy_and_checked(walk) -> None:
 
 def test_video_errors(tmp_path: Path) -> None:
     with pytest.raises(VideoError, match="no video file"):
-        video_info(tmp_path / "missing.mp4")
+        probe_video(tmp_path / "missing.mp4")
     junk = tmp_path / "junk.mp4"
     junk.write_bytes(b"not a video")
     with pytest.raises(VideoError):
-        list(read_video(junk))
+        list(read_frames(junk))
     with pytest.raises(VideoError, match="even"):
         write_video(tmp_path / "odd.mp4", iter([]), 60.0, (321, 180))

@@ -8,7 +8,6 @@ import typer
 from typer.testing import CliRunner
 
 from pipeline.camera import cameras_to_dict, load_cameras
-from pipeline.render import video_info
 from pipeline.rig import virtual_rig
 from pipeline.synthetic import make_subject
 from pipeline.synthetic_session import (
@@ -17,6 +16,7 @@ from pipeline.synthetic_session import (
     validate_session,
     write_session,
 )
+from pipeline.video import probe_video
 from services.cli.synth_session_cmd import parse_resolution, synth_session
 
 SIZE = (320, 180)
@@ -80,8 +80,9 @@ def test_truth_offsets_and_one_subject(session) -> None:
         assert offsets["fps"] == 60.0 and "i - offset" in offsets["convention"]
         for cam, n in offsets["n_frames"].items():
             assert n == offsets["truth_frames"] + offsets["offsets_frames"][cam]
-            info = video_info(root / "videos" / trial / f"{cam}.mp4")
-            assert info.n_frames == n and info.size == SIZE and info.fps == pytest.approx(60.0)
+            info = probe_video(root / "videos" / trial / f"{cam}.mp4")
+            assert info.frame_count == n and (info.width, info.height) == SIZE
+            assert info.fps == pytest.approx(60.0)
         heights.add(json.loads((truth / "subject.json").read_text())["height_m"])
     assert len(heights) == 1
 

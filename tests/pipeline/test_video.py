@@ -35,7 +35,7 @@ def test_corrupt_and_truncated(tmp_path: Path) -> None:
     cut.write_bytes(good[: len(good) // 3])
     with pytest.raises(VideoError):
         probe_video(cut, "cam1")
-    with pytest.raises(VideoError, match="does not exist"):
+    with pytest.raises(VideoError, match="no video file"):
         probe_video(tmp_path / "none.mp4", "cam1")
 
 
