@@ -26,8 +26,10 @@ from pipeline.io.trc import read_trc, write_trc
 from pipeline.kinematics import run_ik, scale_model
 from pipeline.markers import KEYPOINTS
 from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json, write_keypoints_npz
+from pipeline.pose.layouts import get_layout, to_markerflow
 from pipeline.pose.result import PoseResult
 from pipeline.session import Session, TrialSpec
+from pipeline.subject_selection import apply_selection, select_across_cameras
 from pipeline.sync import SyncConfig, synchronize_calibrated, trim_to_common_span
 from pipeline.trajectories import MarkerTrajectories
 from pipeline.triangulation import triangulate
@@ -103,6 +105,7 @@ def step_pose(
         result = read_openpose_json(source)
     else:
         result = read_keypoints_npz(source)
+        _keep_people(source, trial_dir(out, trial) / "pose" / f"{camera}_people.npy")
     path = trial_dir(out, trial) / "pose" / f"{camera}.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
     write_keypoints_npz(path, result)
@@ -113,6 +116,20 @@ def step_pose(
         "source": result.source,
         "layout": result.layout.name,
     }
+
+
+def _keep_people(source: Path, dest: Path) -> None:
+    """Save a multi-person NPZ's candidates ``(T, P, 20, 3)`` for cross-camera selection."""
+    with np.load(source, allow_pickle=False) as data:
+        raw = np.asarray(data["keypoints"], dtype=float)
+        layout = get_layout(str(data["layout"]))
+    if raw.ndim != 4:
+        dest.unlink(missing_ok=True)
+        return
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(dest.name + ".part.npy")
+    np.save(tmp, to_markerflow(raw, layout))
+    tmp.replace(dest)
 
 
 def step_triangulation(
@@ -127,8 +144,23 @@ def step_triangulation(
         raise PipelineError(f"trial {trial.name}: the 2D keypoints carry no frame rate")
     kps = [p.to_markerflow() for p in poses]
     cams = [next(c for c in session.cameras if c.name == n) for n in names]
-    sync = synchronize_calibrated(kps, cams, config.sync)
-    kps = trim_to_common_span(kps, sync)
+    people = [tdir / "pose" / f"{c}_people.npy" for c in names]
+    if all(p.is_file() for p in people):
+        # Several people in view. Sync needs the same person in every camera and selection
+        # needs synced frames: select as if unsynced, sync on that, then select again.
+        raw = [np.load(p) for p in people]
+        n = min(len(r) for r in raw)
+        first = apply_selection(
+            [r[:n] for r in raw], select_across_cameras([r[:n] for r in raw], cams)
+        )
+        sync = synchronize_calibrated(first, cams, config.sync)
+        candidates = trim_to_common_span(
+            [r[: len(f)] for r, f in zip(raw, first, strict=True)], sync
+        )
+        kps = apply_selection(candidates, select_across_cameras(candidates, cams))
+    else:
+        sync = synchronize_calibrated(kps, cams, config.sync)
+        kps = trim_to_common_span(kps, sync)
     stack = np.stack(kps)  # (C, T, 20, 3)
     tri = triangulate(
         stack[..., :2], stack[..., 2], cams, config.min_confidence, config.max_reproj_px

@@ -36,6 +36,7 @@ def _register() -> None:
     # Imported here so each command module stays small and `models` works without OpenSim.
     from services.cli import (
         bench_cmd,
+        calibrate_cmd,
         demo_cmd,
         enhance_cmd,
         kinematics_cmd,
@@ -47,6 +48,7 @@ def _register() -> None:
     synth_cmd.synth_app.command("session")(synth_session_cmd.synth_session)
     app.add_typer(synth_cmd.synth_app, name="synth")
     app.add_typer(bench_cmd.bench_app, name="bench")
+    app.add_typer(calibrate_cmd.calibrate_app, name="calibrate")
     app.command("enhance")(enhance_cmd.enhance_command)
     app.command("kinematics")(kinematics_cmd.kinematics)
     app.command("demo")(demo_cmd.demo)
