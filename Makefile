@@ -6,10 +6,12 @@ BIN := $(VENV)/bin
 INSTALLED := $(VENV)/.installed
 ASSETS := models/assets/.verified
 BENCH_OUT ?= bench-output
+WEB := services/dashboard/web
+DASHBOARD := services/dashboard/static/index.html
 
 .PHONY: setup demo test lint bench clean
 
-setup: $(INSTALLED) $(ASSETS)
+setup: $(INSTALLED) $(ASSETS) $(DASHBOARD)
 
 $(INSTALLED): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,6 +22,13 @@ $(INSTALLED): pyproject.toml
 $(ASSETS): models/manifest.toml $(INSTALLED)
 	$(BIN)/markerflow models fetch
 	mkdir -p $(dir $@) && touch $@
+
+# The dashboard's front end: three.js from npm (pinned by package-lock.json), no CDN.
+$(WEB)/node_modules/.package-lock.json: $(WEB)/package-lock.json
+	cd $(WEB) && npm ci --no-audit --no-fund
+
+$(DASHBOARD): $(WEB)/node_modules/.package-lock.json $(shell find $(WEB)/src $(WEB)/index.html $(WEB)/styles.css $(WEB)/build.mjs -type f 2>/dev/null)
+	cd $(WEB) && npm run build
 
 demo: setup
 	$(BIN)/markerflow demo
@@ -37,4 +46,5 @@ bench: setup
 	$(BIN)/python -m benchmarks.ik_speed
 
 clean:
-	rm -rf $(VENV) models/assets demo-output bench-output .pytest_cache .ruff_cache
+	rm -rf $(VENV) models/assets demo-output bench-output .pytest_cache .ruff_cache \
+		services/dashboard/static $(WEB)/node_modules tests/artifacts

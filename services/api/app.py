@@ -11,7 +11,6 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import APIRouter, FastAPI
-from fastapi.responses import RedirectResponse
 
 from services.api.dispatch import Dispatcher, UnconfiguredDispatcher
 from services.api.errors import install_error_handlers
@@ -28,6 +27,7 @@ from services.api.routes import (
     users,
 )
 from services.api.schemas.common import ErrorBody, Health
+from services.dashboard.mount import mount_dashboard
 from services.settings import Settings, get_settings
 from services.storage import ArtifactStore, LocalArtifactStore
 
@@ -77,9 +77,6 @@ def create_app(
     install_error_handlers(app)
     app.include_router(api_router())
 
-    @app.get("/", include_in_schema=False)
-    def root() -> RedirectResponse:
-        # `/` is kept for a dashboard; until then it points at the API docs.
-        return RedirectResponse("/docs")
+    mount_dashboard(app)
 
     return app

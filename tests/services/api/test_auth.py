@@ -15,7 +15,7 @@ def test_health_and_root_need_no_token(client: TestClient) -> None:
     health = client.get(f"{API}/health")
     assert health.status_code == 200 and health.json()["status"] == "ok"
     root = client.get("/", follow_redirects=False)
-    assert root.status_code in (302, 307) and root.headers["location"] == "/docs"
+    assert root.status_code in (200, 503)  # the dashboard, or "run make setup" if not built
     assert client.get(f"{API}/openapi.json").json()["paths"][f"{API}/health"]
 
 

@@ -1,0 +1,328 @@
+// The trial page: 3D playback of one run's keypoints and markers, its joint angles with a
+// cursor synced to the playback, its quality report, the trial's runs (compare two, retry a
+// failed one, process again) and downloads. Everything is read from the public API.
+
+import { getAll, getJson, getText } from '../api.js';
+import { badge, card, formatNumber, h, replace } from '../dom.js';
+import { RUN_BUSY, TRIAL_BUSY, currentStep } from '../status.js';
+import { anglesPanel } from '../trial/angles.js';
+import { downloadsPanel } from '../trial/downloads.js';
+import { parseStorage, parseTrc } from '../trial/opensim-files.js';
+import { createPlayback } from '../trial/playback.js';
+import { qualityPanel } from '../trial/quality.js';
+import { processForm, runsPanel } from '../trial/runs.js';
+import { createViewer } from '../trial/viewer3d.js';
+
+const FAST_MS = 2000;
+const SLOW_MS = 15_000;
+const PARSERS = {
+  keypoints_trc: parseTrc,
+  markers_trc: parseTrc,
+  kinematics_mot: parseStorage,
+  ik_errors: parseStorage,
+  report_json: (text) => JSON.parse(text),
+};
+
+/** A run's artifacts by kind, with a signature that changes when one is added. */
+async function listArtifacts(runId) {
+  const list = (await getJson(`/runs/${runId}/artifacts`)).data;
+  const byKind = new Map(list.filter((a) => a.kind !== 'keypoints_2d').map((a) => [a.kind, a]));
+  return { runId, byKind, signature: `${runId}:${list.map((a) => a.id).join(',')}` };
+}
+
+/** The parsed files the page shows (null where missing), added to `listed`. */
+async function loadFiles(listed) {
+  const { runId, byKind } = listed;
+  const files = {};
+  await Promise.all(
+    Object.entries(PARSERS).map(async ([kind, parse]) => {
+      const artifact = byKind.get(kind);
+      files[kind] = null;
+      if (!artifact) return;
+      try {
+        files[kind] = parse(await getText(`/artifacts/${artifact.id}/download`));
+      } catch (exc) {
+        console.warn(`run ${runId}: cannot read ${kind}`, exc);
+      }
+    }),
+  );
+  return { ...listed, files };
+}
+
+async function loadRunFiles(runId) {
+  return loadFiles(await listArtifacts(runId));
+}
+
+/** The scaled model a dynamic trial's IK used: the static trial's current run's. */
+async function staticModel(trial) {
+  if (trial.kind === 'static') return null;
+  const statics = await getJson(`/trials?session_id=${trial.session_id}&kind=static&limit=1`);
+  const runId = statics.data[0]?.current_run_id;
+  if (!runId) return null;
+  const artifacts = (await getJson(`/runs/${runId}/artifacts`)).data;
+  return artifacts.find((a) => a.kind === 'scaled_osim') ?? null;
+}
+
+function runStatusNote(run) {
+  if (!run) return h('p', { class: 'muted' }, 'This trial has not been processed yet.');
+  if (RUN_BUSY.has(run.status)) {
+    const step = currentStep(run);
+    return h(
+      'p',
+      { class: 'notice', id: 'run-progress' },
+      `Run #${run.id} is ${run.status}${step ? ` (${step.name}, ${Math.round(step.progress_pct)}%)` : ''}; results appear as its steps finish.`,
+    );
+  }
+  return null;
+}
+
+export async function trialPage(ctx) {
+  const trialId = Number(ctx.params[0]);
+  let trial = await getJson(`/trials/${trialId}`);
+  const session = await getJson(`/sessions/${trial.session_id}`);
+  const subject = await getJson(`/subjects/${session.subject_id}`).catch(() => null);
+  let runs = await getAll(`/trials/${trialId}/runs`);
+  document.title = `${trial.name} · markerflow`;
+
+  const requested = Number(ctx.query.get('run')) || null;
+  const selectedId = () => requested ?? trial.current_run_id ?? runs[0]?.id ?? null;
+  const selectedRun = () => runs.find((r) => r.id === selectedId()) ?? null;
+  let comparing = null;
+  const picked = new Set(); // runs ticked for comparing
+  let runsSignature = null;
+  let shown = null; // {signature, files, byKind} of the run on screen
+  let live = []; // disposers of the viewer and playback
+  const cursorTargets = [];
+
+  const statusBox = h('div');
+  const viewerBox = h('div', { class: 'viewer', id: 'viewer' });
+  const controlsBox = h('div');
+  const runsBox = h('div');
+  const runsCard = card(
+    'Runs of this trial',
+    runsBox,
+    processForm(trial, () => refresh()),
+  );
+  const downloadsBox = h('div');
+  const anglesBox = h('div', { id: 'angles' });
+  const qualityBox = h('div', { id: 'quality' });
+
+  const header = () =>
+    card(
+      null,
+      h('h1', {}, trial.name, ' ', badge(trial.status)),
+      h(
+        'p',
+        { class: 'muted' },
+        `${trial.kind} trial · session #${session.id}`,
+        subject
+          ? ` · ${subject.name}, ${formatNumber(subject.height_m, 2)} m, ${formatNumber(subject.mass_kg, 1)} kg`
+          : '',
+        ` · cameras ${session.cameras.join(', ')}`,
+      ),
+      statusBox,
+    );
+  const headerBox = h('div', {}, header());
+
+  replace(
+    ctx.main,
+    h(
+      'nav',
+      { class: 'crumbs' },
+      h('a', { href: '/sessions' }, 'Sessions'),
+      ' › ',
+      h('a', { href: `/sessions/${session.id}` }, `Session #${session.id}`),
+      ' › ',
+      trial.name,
+    ),
+    headerBox,
+    h(
+      'div',
+      { class: 'trial-grid' },
+      card(
+        '3D playback',
+        viewerBox,
+        controlsBox,
+        h(
+          'p',
+          { class: 'muted small' },
+          'Drag to orbit, scroll to zoom. Floor grid: 20 cm; axes: X red, Y (up) green, Z blue.',
+        ),
+      ),
+      h('div', { class: 'side' }, runsCard, downloadsBox),
+    ),
+    anglesBox,
+    qualityBox,
+  );
+
+  const seek = (t) => playback?.seekTime(t);
+  let playback = null;
+  let viewer = null;
+
+  function disposeLive() {
+    for (const fn of live.splice(0)) fn();
+    cursorTargets.length = 0;
+    playback = null;
+    viewer = null;
+  }
+  ctx.onLeave(disposeLive);
+
+  function drawAngles(files, other = null) {
+    const mot = files.kinematics_mot;
+    cursorTargets.splice(0, cursorTargets.length, ...cursorTargets.filter((c) => c.kind !== 'angles'));
+    if (!mot) {
+      const why =
+        trial.kind === 'static'
+          ? 'A static trial is used for scaling; it has no joint angles.'
+          : 'The kinematics (IK) are not ready yet.';
+      replace(anglesBox, card('Joint angles', h('p', { class: 'muted' }, why)));
+      return;
+    }
+    // Comparing: `files` are run A's, `other` holds run B's kinematics.
+    const panel = other
+      ? anglesPanel(mot, {
+          label: `run #${other.runId}`,
+          other: { mot: other.otherMot, label: `run #${other.otherId}` },
+          onSeek: seek,
+        })
+      : anglesPanel(mot, { onSeek: seek });
+    cursorTargets.push({ kind: 'angles', setCursor: panel.setCursor });
+    replace(
+      anglesBox,
+      card(other ? `Joint angles: run #${other.runId} vs run #${other.otherId}` : 'Joint angles', panel.el),
+    );
+  }
+
+  function drawRun(loaded) {
+    disposeLive();
+    const { files } = loaded;
+    const times = files.keypoints_trc?.times ?? files.markers_trc?.times ?? files.kinematics_mot?.time ?? null;
+    replace(viewerBox);
+    replace(controlsBox);
+    if (times && times.length) {
+      playback = createPlayback(times);
+      live.push(() => playback.dispose());
+      replace(controlsBox, playback.el, layerToggles());
+      if (files.keypoints_trc || files.markers_trc) {
+        try {
+          const v = createViewer(viewerBox, { keypoints: files.keypoints_trc, markers: files.markers_trc });
+          viewer = v;
+          live.push(() => v.dispose());
+          cursorTargets.push({ kind: 'viewer', setCursor: (t) => v.setTime(t) });
+        } catch (exc) {
+          replace(viewerBox, h('p', { class: 'form-error' }, exc.message));
+        }
+      }
+    } else {
+      replace(viewerBox, h('p', { class: 'muted empty-viewer' }, 'No keypoints yet.'));
+    }
+    drawAngles(files);
+    const quality = qualityPanel(files.report_json, files.ik_errors, { onSeek: seek });
+    cursorTargets.push({ kind: 'quality', setCursor: quality.setCursor });
+    replace(qualityBox, quality.el);
+    playback?.subscribe((t) => {
+      for (const target of cursorTargets) target.setCursor(t);
+    });
+  }
+
+  function layerToggles() {
+    const toggle = (name, label) => {
+      const box = h('input', { type: 'checkbox', dataset: { layer: name } });
+      box.checked = true;
+      box.addEventListener('change', () => viewer?.setVisible(name, box.checked));
+      return h('label', { class: 'inline' }, box, ` ${label}`);
+    };
+    return h(
+      'div',
+      { class: 'layers' },
+      toggle('keypoints', 'keypoints'),
+      toggle('segments', 'segments'),
+      toggle('markers', 'markers'),
+    );
+  }
+
+  async function drawDownloads(loaded) {
+    const scaledModel = loaded.byKind.has('scaled_osim') ? null : await staticModel(trial).catch(() => null);
+    replace(
+      downloadsBox,
+      downloadsPanel({ artifacts: loaded.byKind, scaledModel, sessionId: session.id, runId: selectedId() }),
+    );
+  }
+
+  async function startCompare(a, b, { scroll = false } = {}) {
+    const [fa, fb] = await Promise.all([loadRunFiles(a), loadRunFiles(b)]);
+    if (!fa.files.kinematics_mot || !fb.files.kinematics_mot) {
+      replace(
+        anglesBox,
+        card('Joint angles', h('p', { class: 'form-error' }, 'Both runs need kinematics to be compared.')),
+      );
+      return;
+    }
+    comparing = [a, b];
+    drawAngles(fa.files, { runId: a, otherId: b, otherMot: fb.files.kinematics_mot });
+    drawRuns();
+    if (scroll) anglesBox.scrollIntoView({ block: 'start' });
+  }
+
+  function drawRuns({ force = true } = {}) {
+    // Redrawn only when something changed, so a poll does not undo a click in progress.
+    const signature = JSON.stringify([
+      trial.status,
+      trial.current_run_id,
+      comparing,
+      runs.map((r) => [r.id, r.status, r.steps.map((st) => [st.status, st.progress_pct])]),
+    ]);
+    if (!force && signature === runsSignature) return;
+    runsSignature = signature;
+    replace(
+      runsBox,
+      runsPanel(trial, runs, {
+        selectedId: selectedId(),
+        picked,
+        comparing,
+        onCompare: (a, b) => startCompare(a, b, { scroll: true }),
+        onStopCompare: () => {
+          comparing = null;
+          if (shown) drawAngles(shown.files);
+          drawRuns();
+        },
+        onChanged: refresh,
+      }),
+    );
+  }
+
+  async function showSelected() {
+    const run = selectedRun();
+    replace(statusBox, runStatusNote(run));
+    if (!run) {
+      replace(anglesBox);
+      replace(qualityBox);
+      replace(
+        downloadsBox,
+        downloadsPanel({ artifacts: new Map(), scaledModel: null, sessionId: session.id, runId: null }),
+      );
+      return;
+    }
+    const listed = await listArtifacts(run.id);
+    if (!ctx.alive || shown?.signature === listed.signature) return;
+    const loaded = await loadFiles(listed);
+    if (!ctx.alive) return;
+    shown = loaded;
+    drawRun(loaded);
+    if (comparing) startCompare(...comparing);
+    await drawDownloads(loaded);
+  }
+
+  async function refresh() {
+    [trial, runs] = await Promise.all([getJson(`/trials/${trialId}`), getAll(`/trials/${trialId}/runs`)]);
+    if (!ctx.alive) return;
+    replace(headerBox, header());
+    drawRuns({ force: false });
+    await showSelected();
+  }
+
+  drawRuns();
+  ctx.poll(refresh, () =>
+    TRIAL_BUSY.has(trial.status) || runs.some((r) => RUN_BUSY.has(r.status)) ? FAST_MS : SLOW_MS,
+  );
+}
