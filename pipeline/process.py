@@ -24,7 +24,7 @@ from pipeline.errors import PipelineError
 from pipeline.filtering import FilterConfig, filter_trajectories
 from pipeline.io.trc import read_trc, write_trc
 from pipeline.kinematics import run_ik, scale_model
-from pipeline.markers import KEYPOINTS
+from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS
 from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json, write_keypoints_npz
 from pipeline.pose.layouts import get_layout, to_markerflow
 from pipeline.pose.result import PoseResult
@@ -233,6 +233,19 @@ def step_scaling(session: Session, out: Path) -> dict[str, Any]:
     }
 
 
+def enhanced_frames_only(markers: MarkerTrajectories) -> MarkerTrajectories:
+    """Blank every marker on frames whose anatomical markers could not all be enhanced, so
+    IK skips them: solving those frames from the keypoints and arm markers alone gives
+    confident-looking but wrong pelvis and lumbar angles."""
+    anatomical = [i for i, n in enumerate(markers.names) if n in ANATOMICAL_MARKERS]
+    bad = ~np.isfinite(markers.positions[:, anatomical]).all(axis=(1, 2))
+    if not bad.any():
+        return markers
+    pos = markers.positions.copy()
+    pos[bad] = np.nan
+    return MarkerTrajectories(markers.names, pos, markers.rate_hz, markers.times)
+
+
 def scaled_model_path(out: Path) -> Path:
     return model_dir(out) / "scaled_lstm.osim"
 
@@ -245,7 +258,9 @@ def step_ik(
     model = model or scaled_model_path(out)
     if not model.is_file():
         raise PipelineError(f"trial {trial.name}: no scaled model yet; the static trial failed")
-    res = run_ik(model, read_trc(tdir / "markers.trc"), tdir, name="kinematics")
+    res = run_ik(
+        model, enhanced_frames_only(read_trc(tdir / "markers.trc")), tdir, name="kinematics"
+    )
     return {
         "frames": int(res.coordinates.values.shape[0]),
         "marker_rms_mm": {
