@@ -33,6 +33,9 @@ class Settings(BaseSettings):
     artifacts_dir: Path = Path()
     redis_url: str | None = None
     max_upload_bytes: PositiveInt = 2 * GIB
+    #: Pose model for runs that name none: "auto" (the registered ONNX model), a model name,
+    #: or "stub" (the colored-disk detector, for servers fed synthetic test sessions).
+    default_pose: str = "auto"
     secret_key: SecretStr = Field(default=SecretStr(DEFAULT_SECRET))
 
     @model_validator(mode="before")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import APIRouter, FastAPI
 
@@ -27,7 +28,7 @@ from services.api.routes import (
     users,
 )
 from services.api.schemas.common import ErrorBody, Health
-from services.dashboard.mount import mount_dashboard
+from services.dashboard.mount import STATIC_DIR, mount_dashboard
 from services.settings import Settings, get_settings
 from services.storage import ArtifactStore, LocalArtifactStore
 
@@ -53,6 +54,7 @@ def create_app(
     *,
     store: ArtifactStore | None = None,
     dispatcher: Dispatcher | None = None,
+    dashboard_dir: Path | None = None,
 ) -> FastAPI:
     """The app for `settings` (default: `get_settings()`), storing files in `store` (default:
     a LocalArtifactStore at settings.artifacts_dir) and queueing runs with `dispatcher`
@@ -77,6 +79,6 @@ def create_app(
     install_error_handlers(app)
     app.include_router(api_router())
 
-    mount_dashboard(app)
+    mount_dashboard(app, dashboard_dir or STATIC_DIR)
 
     return app

@@ -24,6 +24,7 @@ from services.api.schemas.runs import RunOverrides
 from services.db import capture, runs
 from services.db.enums import RunStatus, TrialStatus
 from services.db.models import Run, Trial
+from services.settings import get_settings
 
 log = logging.getLogger(__name__)
 
@@ -93,8 +94,24 @@ def resolve_settings(
         "enhancer": enhancer,
         "filter_cutoff_hz": float(cutoff if cutoff is not None else default_cutoff_hz),
         "cameras": cameras,
+        "pose": check_pose(overrides.pose or get_settings().default_pose, f"{field_prefix}pose"),
     }
     return settings, {"enhancer": {"name": enhancer, "version": version}}
+
+
+def check_pose(name: str, field: str = "pose") -> str:
+    """'auto', 'stub' or a registered pose model; 422 listing the registered ones otherwise."""
+    from models.pose_cards import list_pose_models
+
+    known = sorted({card.name for card in list_pose_models()})
+    if name in ("auto", "stub") or name in known:
+        return name
+    raise ApiError(
+        status.HTTP_422_UNPROCESSABLE_CONTENT,
+        field,
+        f"unknown pose model {name!r}; use 'auto', 'stub' or one of {known} "
+        "(register one with `markerflow models add-pose`)",
+    )
 
 
 def not_ready_reason(db: Session, trial: Trial, cameras: Sequence[str]) -> str | None:
@@ -145,7 +162,15 @@ def dispatch_runs(db: Session, dispatcher: Dispatcher, queued: Sequence[Run]) ->
     (and their trials), committed, and answered with 503 once the rest are enqueued."""
     task_ids: dict[int, str] = {}
     refused: list[tuple[Run, DispatchError]] = []
-    for run in queued:
+    many = getattr(dispatcher, "enqueue_runs", None)
+    if many is not None and len(queued) > 1:
+        # One canvas for a session: its dynamic runs follow the static run's scaling.
+        try:
+            return many([run.id for run in queued])
+        except DispatchError as exc:
+            log.error("could not enqueue runs %s together: %s", [r.id for r in queued], exc)
+            task_ids.update(getattr(exc, "enqueued", {}))  # a partial send is not repeated
+    for run in [r for r in queued if r.id not in task_ids]:
         try:
             task_ids[run.id] = dispatcher.enqueue_run(run.id)
         except DispatchError as exc:

@@ -41,6 +41,7 @@ def _register() -> None:
         enhance_cmd,
         kinematics_cmd,
         process_cmd,
+        serve_cmd,
         synth_cmd,
         synth_session_cmd,
     )
@@ -53,6 +54,7 @@ def _register() -> None:
     app.command("kinematics")(kinematics_cmd.kinematics)
     app.command("demo")(demo_cmd.demo)
     app.command("process")(process_cmd.process)
+    app.command("serve")(serve_cmd.serve)
 
 
 try:

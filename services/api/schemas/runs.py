@@ -16,6 +16,12 @@ class RunOverrides(BaseModel):
 
     enhancer: Text | None = Field(default=None, max_length=100, description="enhancer model")
     filter_cutoff_hz: float | None = Field(default=None, gt=0, le=500)
+    pose: Text | None = Field(
+        default=None,
+        max_length=100,
+        description="'auto' (the registered pose model), a registered pose model's name, "
+        "or 'stub' (the colored-disk detector for synthetic test videos)",
+    )
     cameras: list[Text] | None = Field(
         default=None, min_length=1, description="a subset of the calibration's cameras"
     )

@@ -29,6 +29,7 @@ def test_process_creates_a_run_and_enqueues_it(
         "enhancer": "opencap-v0.3",
         "filter_cutoff_hz": 8.0,
         "cameras": ["cam0", "cam1"],
+        "pose": "auto",
     }
     assert run["model_versions"]["enhancer"] == {"name": "opencap-v0.3", "version": "0.3"}
     assert [s["name"] for s in run["steps"]] == [s.value for s in StepName]
@@ -164,3 +165,13 @@ def test_a_refused_enqueue_fails_the_run_and_answers_503(
         refusing.fail = False
         retried = api.ok(client.post(f"{API}/runs/{run['id']}/retry", headers=alice.headers), 202)
         assert retried["status"] == "queued" and refusing.run_ids == [run["id"]]
+
+
+def test_pose_override_is_checked(api: Api, alice: Account) -> None:
+    session = api.session(alice)
+    trial_id = api.uploaded_trial(alice, session["id"])
+    bad = _process(api, alice, trial_id, {"pose": "hrnet-nope"})
+    assert bad.status_code == 422 and bad.json()["detail"]["field"] == "pose"
+    assert "add-pose" in bad.json()["detail"]["message"]
+    run = api.ok(_process(api, alice, trial_id, {"pose": "stub"}), 202)
+    assert run["settings"]["pose"] == "stub"

@@ -1,0 +1,140 @@
+"""From a run id to what the pipeline's step functions take: a `pipeline.session.Session`, the
+trial's `TrialSpec`, the output directory and the `ProcessConfig`.
+
+Everything is re-read from the database and the store on every call, so a task works from the
+world as it is, not from what was true when it was queued. The output directory is the store's
+path of the run's prefix; the pipeline writes its files there under fixed names (in a folder
+named after the trial's id, never its user-given name), and the tasks copy each result to its
+`artifact_key` beside them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session as DbSession
+
+from pipeline.camera import cameras_from_dict
+from pipeline.errors import PipelineError
+from pipeline.filtering import FilterConfig
+from pipeline.process import ProcessConfig
+from pipeline.session import Session, SubjectInfo, TrialSpec
+from services.db.enums import TrialKind, UploadKind
+from services.db.errors import NotFoundError
+from services.db.models import CaptureSession, Run, Subject, Trial, Upload
+from services.storage import ArtifactStore, run_prefix, trial_prefix
+
+# A camera name becomes a file name (pose/<camera>.npz): it must not leave its folder.
+_UNSAFE_IN_FILE_NAMES = ("/", "\\", "\x00")
+
+
+@dataclass(frozen=True)
+class RunContext:
+    run_id: int
+    trial_id: int
+    session_id: int
+    trial_name: str
+    kind: TrialKind
+    session: Session
+    trial: TrialSpec
+    out: Path
+    config: ProcessConfig
+    #: the cameras this run uses, in calibration order
+    cameras: tuple[str, ...]
+    #: camera name -> its index in the calibration (the `cam{i}` of artifact keys)
+    camera_index: dict[str, int]
+
+
+def work_trial_name(trial_id: int) -> str:
+    return f"trial-{trial_id}"
+
+
+def process_config(settings: dict[str, Any], cameras: tuple[str, ...]) -> ProcessConfig:
+    """The run's stored settings (`enhancer`, `filter_cutoff_hz`, `cameras`) as a ProcessConfig;
+    anything missing takes the pipeline's default."""
+    kwargs: dict[str, Any] = {"cameras": cameras}
+    if "enhancer" in settings:
+        kwargs["enhancer"] = str(settings["enhancer"])
+    if "pose" in settings:
+        kwargs["pose"] = str(settings["pose"])
+    if "filter_cutoff_hz" in settings:
+        kwargs["filter"] = FilterConfig(cutoff_hz=float(settings["filter_cutoff_hz"]))
+    return ProcessConfig(**kwargs)
+
+
+def _source_kind(trial: Trial, uploads: list[Upload]) -> str:
+    kinds = {u.kind for u in uploads}
+    if len(kinds) > 1:
+        raise PipelineError(
+            f"trial {trial.name!r} mixes video and keypoint uploads; upload one kind for every "
+            "camera"
+        )
+    return "videos" if kinds == {UploadKind.VIDEO} else "keypoints"
+
+
+def load_run_context(db: DbSession, store: ArtifactStore, run_id: int) -> RunContext:
+    """Raises NotFoundError if the run is gone, PipelineError if its inputs cannot be run."""
+    run = db.get(Run, run_id)
+    if run is None:
+        raise NotFoundError("run", run_id)
+    trial = db.get_one(Trial, run.trial_id)
+    capture = db.get_one(CaptureSession, trial.session_id)
+    subject = db.get_one(Subject, capture.subject_id)
+    if not capture.calibration:
+        raise PipelineError(
+            f"session {capture.id} has no calibration; upload one before processing"
+        )
+    cameras = tuple(cameras_from_dict(capture.calibration, f"session {capture.id} calibration"))
+    for cam in cameras:
+        if any(ch in cam.name for ch in _UNSAFE_IN_FILE_NAMES):
+            raise PipelineError(
+                f"camera {cam.name!r}: a camera name cannot contain '/', '\\' or NUL; rename it "
+                "in the calibration"
+            )
+    index = {cam.name: i for i, cam in enumerate(cameras)}
+    wanted = run.settings.get("cameras") or list(index)
+    unknown = [c for c in wanted if c not in index]
+    if unknown:
+        raise PipelineError(
+            f"run {run.id}: camera(s) {', '.join(unknown)} are not in session {capture.id}'s "
+            "calibration"
+        )
+    selected = tuple(c for c in index if c in set(wanted))
+    uploads = list(db.scalars(select(Upload).where(Upload.trial_id == trial.id)))
+    by_camera = {u.camera: u for u in uploads if u.camera in selected}
+    missing = [c for c in selected if c not in by_camera]
+    if missing:
+        raise PipelineError(
+            f"trial {trial.name!r} has no upload for camera(s) {', '.join(missing)}; upload "
+            "them or leave those cameras out of the run"
+        )
+    spec = TrialSpec(
+        name=work_trial_name(trial.id),
+        kind=trial.kind.value,
+        sources={c: store.path_for(by_camera[c].storage_key) for c in selected},
+        source_kind=_source_kind(trial, list(by_camera.values())),
+    )
+    session = Session(
+        root=store.path_for(trial_prefix(capture.id, trial.id)),
+        subject=SubjectInfo(
+            subject.height_m, subject.mass_kg, subject.sex.value if subject.sex else None
+        ),
+        cameras=cameras,
+        trials=(spec,),
+    )
+    return RunContext(
+        run_id=run.id,
+        trial_id=trial.id,
+        session_id=capture.id,
+        trial_name=trial.name,
+        kind=trial.kind,
+        session=session,
+        trial=spec,
+        out=store.path_for(run_prefix(capture.id, trial.id, run.id)),
+        config=process_config(run.settings, selected),
+        cameras=selected,
+        camera_index=index,
+    )

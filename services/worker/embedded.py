@@ -1,0 +1,228 @@
+"""`markerflow serve`: the API and one Celery worker on one machine, with no servers to install.
+
+The database is SQLite, the broker kombu's SQLAlchemy transport on another SQLite file (made
+crash-safe by services.worker.transport) and results a third; set `MARKERFLOW_REDIS_URL` to use
+Redis for the broker and results instead. The worker is a real `celery worker` subprocess
+(prefork, one process, both queues), in its own process group so the terminal's Ctrl-C reaches
+only `serve`, which then stops it.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import IO
+
+from services.settings import Settings, get_settings
+from services.worker.app import THREAD_ENV, broker_settings
+from services.worker.queues import Queue
+from services.worker.transport import restore_all
+
+log = logging.getLogger(__name__)
+
+STOP_GRACE_S = 20.0
+READY_MARK = " ready."
+
+
+class EmbeddedError(RuntimeError):
+    """`serve` cannot start; the message says why and what to do."""
+
+
+def worker_command(
+    *, concurrency: int = 1, pool: str = "prefork", loglevel: str = "INFO", pidfile: Path | None
+) -> list[str]:
+    cmd = [
+        sys.executable,
+        "-m",
+        "celery",
+        "-A",
+        "services.worker.app",
+        "worker",
+        "-Q",
+        ",".join(q.value for q in Queue),
+        "--concurrency",
+        str(concurrency),
+        "--pool",
+        pool,
+        "--loglevel",
+        loglevel,
+        "--hostname",
+        "markerflow@%h",
+        "--without-gossip",
+        "--without-mingle",
+    ]
+    if pidfile is not None:
+        cmd += ["--pidfile", str(pidfile)]
+    return cmd
+
+
+def worker_env(settings: Settings, extra: dict[str, str] | None = None) -> dict[str, str]:
+    """This process's environment with the settings' resolved paths (so the worker uses the
+    same files whatever its working directory) and one thread per library."""
+    env = dict(os.environ)
+    env.update(
+        MARKERFLOW_DATA_DIR=str(settings.data_dir),
+        MARKERFLOW_DATABASE_URL=settings.database_url,
+        MARKERFLOW_ARTIFACTS_DIR=str(settings.artifacts_dir),
+        MARKERFLOW_ENVIRONMENT=settings.environment,
+    )
+    if settings.redis_url:
+        env["MARKERFLOW_REDIS_URL"] = settings.redis_url
+    env.update({var: "1" for var in THREAD_ENV})
+    env.update(extra or {})
+    return env
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class WorkerProcess:
+    """A `celery worker` subprocess: start it, wait for it, stop (or kill) it."""
+
+    def __init__(
+        self,
+        settings: Settings,
+        *,
+        log_path: Path | None = None,
+        env: dict[str, str] | None = None,
+        pool: str = "prefork",
+    ) -> None:
+        self.settings = settings
+        self.log_path = log_path
+        self.env = env
+        self.pool = pool
+        self.pidfile = settings.data_dir / "worker.pid"
+        self.proc: subprocess.Popen[bytes] | None = None
+        self._log: IO[bytes] | None = None
+
+    def check_not_running(self) -> None:
+        """EmbeddedError if a worker from an earlier run still holds the pidfile."""
+        try:
+            pid = int(self.pidfile.read_text().strip())
+        except (FileNotFoundError, ValueError):
+            return
+        if _alive(pid):
+            raise EmbeddedError(
+                f"a markerflow worker (pid {pid}) is still running on {self.settings.data_dir}; "
+                f"stop it (kill {pid}) before starting another"
+            )
+        self.pidfile.unlink(missing_ok=True)
+
+    def start(self) -> WorkerProcess:
+        self.check_not_running()
+        out: IO[bytes] | None = None
+        if self.log_path is not None:
+            self._log = out = open(self.log_path, "ab")  # noqa: SIM115 (closed in stop)
+        self.proc = subprocess.Popen(
+            worker_command(pool=self.pool, pidfile=self.pidfile),
+            env=worker_env(self.settings, self.env),
+            stdout=out,
+            stderr=subprocess.STDOUT if out is not None else None,
+            start_new_session=True,
+        )
+        return self
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        """Block until the worker logs that it is ready (needs `log_path`)."""
+        if self.proc is None or self.log_path is None:
+            raise EmbeddedError("start the worker with a log_path to wait for it")
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise EmbeddedError(
+                    f"the worker exited with code {self.proc.returncode}; see {self.log_path}"
+                )
+            if READY_MARK in self.log_path.read_text(errors="replace"):
+                return
+            time.sleep(0.2)
+        raise EmbeddedError(f"the worker was not ready after {timeout_s} s; see {self.log_path}")
+
+    def _signal(self, sig: signal.Signals, *, group: bool = False) -> None:
+        # Shutdown signals go to the main process, which stops its pool in order.
+        if self.proc is not None and self.proc.poll() is None:
+            if group:
+                os.killpg(self.proc.pid, sig)
+            else:
+                self.proc.send_signal(sig)
+
+    def kill(self) -> None:
+        """SIGKILL the worker and its pool processes at once, as a crash would."""
+        self._signal(signal.SIGKILL, group=True)
+        self._reap(5.0)
+        self._close_log()
+
+    def _close_log(self) -> None:
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+
+    def stop(self, grace_s: float = STOP_GRACE_S) -> None:
+        """Warm shutdown (finish the current task); after `grace_s`, a cold one, then SIGKILL.
+        Tasks cut short are delivered again on the next start (acks_late)."""
+        if self.proc is None:
+            return
+        self._signal(signal.SIGTERM)
+        if not self._reap(grace_s):
+            self._signal(signal.SIGQUIT)
+            if not self._reap(5.0):
+                self.kill()
+        self._close_log()
+
+    def _reap(self, timeout_s: float) -> bool:
+        assert self.proc is not None
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return False
+        # Pool processes live in the same group; make sure none outlives its parent.
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        return True
+
+
+def recover_broker(settings: Settings) -> int:
+    """Redeliver now what the embedded broker's last worker took and never acked (it died with
+    `serve`); returns how many. Only for the SQLite broker, which only our worker reads."""
+    url, transport = broker_settings(settings)
+    if transport is None:
+        return 0
+    count = restore_all(url)
+    if count:
+        log.warning("redelivering %d task(s) interrupted when markerflow last stopped", count)
+    return count
+
+
+def serve(host: str, port: int, settings: Settings | None = None) -> None:
+    """Migrate the database, start the worker, then serve the API until interrupted."""
+    import uvicorn
+
+    from services.api.app import create_app
+    from services.db.migrate import upgrade_head
+    from services.worker.dispatch import CeleryDispatcher
+
+    settings = settings or get_settings()
+    settings.ensure_dirs()
+    upgrade_head(settings.database_url)
+    worker = WorkerProcess(settings)
+    worker.check_not_running()
+    recover_broker(settings)
+    worker.start()
+    try:
+        app = create_app(settings, dispatcher=CeleryDispatcher(settings=settings))
+        uvicorn.run(app, host=host, port=port)
+    finally:
+        worker.stop()

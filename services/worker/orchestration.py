@@ -1,0 +1,112 @@
+"""A run's canvas, and a session's.
+
+One trial::
+
+    chain(group(pose(run, cam) for each camera), triangulation, enhancement,
+          scaling | ik, finalize)
+
+(Celery turns the leading group into a chord: triangulation starts once every camera's pose
+task has.) A session whose static and dynamic runs are queued together::
+
+    chain(static_chain, group(dynamic_chain, ...))
+
+so the dynamic trials' IK finds the static trial's scaled model. A dynamic run queued on its
+own uses the static trial's current run's model; its IK waits while that run is still queued or
+running, and fails ("process the static trial first") when there is none.
+
+Signatures are built by task name and immutable (each task re-reads what it needs), so the
+sender never imports the tasks module, nor OpenSim.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from celery import Celery, chain, group
+from celery.canvas import Signature
+from kombu.utils.uuid import uuid
+from sqlalchemy.orm import Session as DbSession
+
+from services.db.enums import TrialKind
+from services.db.errors import NotFoundError
+from services.db.models import CaptureSession, Run, Trial
+from services.worker.queues import TaskName
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    run_id: int
+    session_id: int
+    kind: TrialKind
+    cameras: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Canvas:
+    """What to send, and each of its runs' finalize task id (done when the run is)."""
+
+    signature: Signature
+    task_ids: dict[int, str]
+
+
+def plan_run(db: DbSession, run_id: int) -> RunPlan:
+    """The run's trial kind and cameras (its settings', else the calibration's, in order)."""
+    run = db.get(Run, run_id)
+    if run is None:
+        raise NotFoundError("run", run_id)
+    trial = db.get_one(Trial, run.trial_id)
+    capture = db.get_one(CaptureSession, trial.session_id)
+    calibrated = [str(c["name"]) for c in (capture.calibration or {}).get("cameras", [])]
+    wanted = run.settings.get("cameras") or calibrated
+    # Unknown cameras are left in: the pose task fails them with a message saying so.
+    cameras = [c for c in calibrated if c in wanted] + [c for c in wanted if c not in calibrated]
+    return RunPlan(run.id, capture.id, trial.kind, tuple(cameras))
+
+
+def _task(app: Celery, name: TaskName, *args: object) -> Signature:
+    return app.signature(name.value, args=args, immutable=True)
+
+
+def run_chain(app: Celery, plan: RunPlan, finalize_id: str) -> Signature:
+    last = TaskName.SCALING if plan.kind == TrialKind.STATIC else TaskName.IK
+    parts: list[Signature] = []
+    if plan.cameras:  # none: no calibration, which triangulation reports
+        parts.append(group([_task(app, TaskName.POSE, plan.run_id, c) for c in plan.cameras]))
+    parts += [
+        _task(app, TaskName.TRIANGULATION, plan.run_id),
+        _task(app, TaskName.ENHANCEMENT, plan.run_id),
+        _task(app, last, plan.run_id),
+        _task(app, TaskName.FINALIZE, plan.run_id).set(task_id=finalize_id),
+    ]
+    return chain(*parts)
+
+
+def session_canvas(
+    app: Celery, static: RunPlan, dynamic: Sequence[RunPlan], ids: dict[int, str]
+) -> Signature:
+    dependents = [run_chain(app, p, ids[p.run_id]) for p in dynamic]
+    return chain(run_chain(app, static, ids[static.run_id]), group(dependents))
+
+
+def canvases(app: Celery, plans: Sequence[RunPlan]) -> list[Canvas]:
+    """One canvas per session that has its static run among `plans` together with dynamic
+    ones; one per run otherwise."""
+    ids = {p.run_id: uuid() for p in plans}
+    by_session: dict[int, list[RunPlan]] = defaultdict(list)
+    for plan in plans:
+        by_session[plan.session_id].append(plan)
+    out: list[Canvas] = []
+    for members in by_session.values():
+        statics = [p for p in members if p.kind == TrialKind.STATIC]
+        dynamic = [p for p in members if p.kind == TrialKind.DYNAMIC]
+        if len(statics) == 1 and dynamic:
+            runs = [statics[0], *dynamic]
+            sig = session_canvas(app, statics[0], dynamic, ids)
+            out.append(Canvas(sig, {p.run_id: ids[p.run_id] for p in runs}))
+            continue
+        out += [
+            Canvas(run_chain(app, p, ids[p.run_id]), {p.run_id: ids[p.run_id]}) for p in members
+        ]
+    return out

@@ -1,0 +1,349 @@
+"""What a task records around its pipeline step: the RunStep, Run and Trial statuses, and the
+artifacts, so that running a step twice leaves the same rows as running it once.
+
+Each function works in the caller's transaction and only flushes; the tasks keep those
+transactions short, and none is open while a step computes.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session as DbSession
+
+from pipeline.errors import PipelineError
+from pipeline.geometry_errors import FilteringError, SyncError
+from pipeline.process import trial_dir
+from services.db import artifacts, capture, runs
+from services.db.enums import (
+    ArtifactKind,
+    RunStatus,
+    StepName,
+    StepStatus,
+    TrialKind,
+    TrialStatus,
+)
+from services.db.models import Artifact, Run, RunStep, Trial
+from services.storage import ArtifactStore, StoredObject, artifact_key
+from services.worker.context import RunContext
+
+COMMON_STEPS = (
+    StepName.POSE,
+    StepName.SYNC,
+    StepName.TRIANGULATION,
+    StepName.FILTERING,
+    StepName.ENHANCEMENT,
+)
+FINISHED_RUN = frozenset({RunStatus.DONE, RunStatus.FAILED})
+
+
+class StepNotReady(Exception):
+    """An earlier step's output is not there yet (a duplicate delivery ran ahead); retried."""
+
+
+class StaticPending(Exception):
+    """The session's static trial is still being processed; the IK waits for its model."""
+
+    def __init__(self, trial_name: str, run_id: int) -> None:
+        super().__init__(
+            f"trial {trial_name!r}: the static trial's run {run_id} has not finished yet"
+        )
+        self.run_id = run_id
+
+
+@dataclass(frozen=True)
+class Output:
+    """A file a step writes in the run's work folder, and the artifact it is copied to."""
+
+    path: Path
+    kind: ArtifactKind
+    key: str
+
+
+def applicable_steps(kind: TrialKind) -> tuple[StepName, ...]:
+    last = StepName.SCALING if kind == TrialKind.STATIC else StepName.IK
+    return (*COMMON_STEPS, last)
+
+
+def output(ctx: RunContext, path: Path, kind: ArtifactKind, camera: str | None = None) -> Output:
+    index = None if camera is None else ctx.camera_index[camera]
+    key = artifact_key(ctx.session_id, ctx.trial_id, ctx.run_id, kind, camera_index=index)
+    return Output(path, kind, key)
+
+
+def work_dir(ctx: RunContext) -> Path:
+    return trial_dir(ctx.out, ctx.trial)
+
+
+def write_json(path: Path, data: dict[str, Any]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.part")
+    tmp.write_text(json.dumps(data, indent=2, default=float))
+    tmp.replace(path)
+    return path
+
+
+# --- reading ------------------------------------------------------------------------------
+
+
+def run_is_finished(db: DbSession, run_id: int) -> bool:
+    """True if the run is gone, done or failed: a task for it has nothing to do."""
+    run = db.get(Run, run_id)
+    return run is None or run.status in FINISHED_RUN
+
+
+def outputs_exist(db: DbSession, store: ArtifactStore, run_id: int, outs: list[Output]) -> bool:
+    keys = set(
+        db.scalars(
+            select(Artifact.storage_key).where(
+                Artifact.run_id == run_id, Artifact.storage_key.in_([o.key for o in outs])
+            )
+        )
+    )
+    return all(o.key in keys and store.exists(o.key) and o.path.is_file() for o in outs)
+
+
+def steps_done(db: DbSession, run_id: int, names: tuple[StepName, ...]) -> bool:
+    status = {s.name: s.status for s in db.scalars(select(RunStep).where(RunStep.run_id == run_id))}
+    # A run made without some step (create_run(steps=...)) has nothing to wait for there.
+    return all(status.get(n, StepStatus.DONE) == StepStatus.DONE for n in names)
+
+
+# --- writing ------------------------------------------------------------------------------
+
+
+def _step(db: DbSession, run_id: int, name: StepName) -> RunStep | None:
+    return runs.get_step(db, run_id=run_id, name=name)
+
+
+def begin(db: DbSession, run_id: int, names: tuple[StepName, ...], *, worker: str) -> None:
+    """Mark the run running on `worker`, its trial processing, and the steps running (one more
+    attempt each, also when a redelivered task finds a step still marked running)."""
+    run = db.get_one(Run, run_id)
+    runs.start_run(db, run, worker=worker)
+    trial = db.get_one(Trial, run.trial_id)
+    if trial.current_run_id == run.id and trial.status != TrialStatus.PROCESSING:
+        capture.set_trial_status(db, trial, TrialStatus.PROCESSING)
+    for name in names:
+        step = _step(db, run_id, name)
+        if step is None or step.status == StepStatus.DONE:
+            continue
+        # Still running: a redelivery after a crash. (The pose step is shared by the cameras'
+        # tasks, so the second camera finding it running is not one.)
+        again = step.status == StepStatus.RUNNING and name != StepName.POSE
+        runs.update_step(db, run_id=run_id, name=name, status=StepStatus.RUNNING)
+        if again:
+            step.attempts += 1
+    db.flush()
+
+
+def touch_worker(db: DbSession, run_id: int, *, worker: str) -> None:
+    run = db.get_one(Run, run_id)
+    if run.status not in FINISHED_RUN:
+        runs.start_run(db, run, worker=worker)
+
+
+def register(
+    db: DbSession, run_id: int, step: StepName, stored: list[tuple[Output, StoredObject]]
+) -> None:
+    for out, obj in stored:
+        artifacts.upsert_artifact(
+            db,
+            run_id=run_id,
+            step=step,
+            kind=out.kind,
+            storage_key=obj.key,
+            size_bytes=obj.size,
+            sha256=obj.sha256,
+        )
+
+
+def finish_steps(
+    db: DbSession, run_id: int, names: tuple[StepName, ...], seconds: float | None
+) -> None:
+    for i, name in enumerate(names):
+        if _step(db, run_id, name) is not None:
+            # Steps done together (sync, triangulation, filtering): the time goes to the main one.
+            share = seconds if i == len(names) // 2 else 0.0
+            runs.update_step(db, run_id=run_id, name=name, status=StepStatus.DONE, seconds=share)
+
+
+def finish_run_done(db: DbSession, run_id: int, applicable: tuple[StepName, ...]) -> None:
+    """The run and (if current) its trial done. A step that does not apply to the trial's kind
+    (IK of a static trial, scaling of a dynamic one) is marked done in 0 s."""
+    run = db.get_one(Run, run_id)
+    for step in run.steps:
+        if step.name not in applicable and step.status != StepStatus.DONE:
+            runs.update_step(db, run_id=run_id, name=step.name, status=StepStatus.DONE, seconds=0.0)
+    runs.finish_run(db, run)
+    trial = db.get_one(Trial, run.trial_id)
+    if trial.current_run_id == run.id:
+        capture.set_trial_status(db, trial, TrialStatus.DONE)
+
+
+def record_pose_camera(
+    db: DbSession,
+    store: ArtifactStore,
+    ctx: RunContext,
+    out: Output,
+    obj: StoredObject,
+    seconds: float,
+) -> None:
+    """Register one camera's keypoints; the pose step is done once every camera's are in."""
+    register(db, ctx.run_id, StepName.POSE, [(out, obj)])
+    # Row lock (PostgreSQL) so two cameras finishing at once both count each other.
+    step = db.scalar(
+        select(RunStep)
+        .where(RunStep.run_id == ctx.run_id, RunStep.name == StepName.POSE)
+        .with_for_update()
+    )
+    if step is None:
+        return
+    step.seconds = (step.seconds or 0.0) + seconds
+    sync_pose_step(db, store, ctx)
+
+
+def pose_outputs(ctx: RunContext) -> list[Output]:
+    return [
+        output(ctx, work_dir(ctx) / "pose" / f"{c}.npz", ArtifactKind.KEYPOINTS_2D, c)
+        for c in ctx.cameras
+    ]
+
+
+def sync_pose_step(db: DbSession, store: ArtifactStore, ctx: RunContext) -> bool:
+    """Set the pose step's progress from the cameras whose keypoints are in; True when all are."""
+    outs = pose_outputs(ctx)
+    have = sum(outputs_exist(db, store, ctx.run_id, [o]) for o in outs)
+    step = _step(db, ctx.run_id, StepName.POSE)
+    complete = have == len(outs)
+    if step is not None and step.status != StepStatus.DONE:
+        if complete:
+            runs.update_step(db, run_id=ctx.run_id, name=StepName.POSE, status=StepStatus.DONE)
+        elif step.status == StepStatus.RUNNING:
+            step.progress_pct = 100.0 * have / len(outs)
+    db.flush()
+    return complete
+
+
+def failed_step(names: tuple[StepName, ...], exc: BaseException) -> StepName | None:
+    """Which of a task's steps an error belongs to (triangulation also syncs and filters)."""
+    if not names:
+        return None
+    if isinstance(exc, SyncError) and StepName.SYNC in names:
+        return StepName.SYNC
+    if isinstance(exc, FilteringError) and StepName.FILTERING in names:
+        return StepName.FILTERING
+    return names[len(names) // 2]
+
+
+def record_failure(
+    db: DbSession, run_id: int, names: tuple[StepName, ...], exc: BaseException, message: str
+) -> None:
+    """Fail the step the error belongs to, the run and (if it is the current run) its trial.
+    Earlier steps and their artifacts stay. A failed static run also fails the session's dynamic
+    runs that are still only queued: their IK could not run without its model."""
+    run = db.get(Run, run_id)
+    if run is None or run.status in FINISHED_RUN:
+        return
+    error_type = type(exc).__name__
+    culprit = failed_step(names, exc)
+    for name in names:
+        step = _step(db, run_id, name)
+        if step is None or step.status == StepStatus.DONE:
+            continue
+        if name == culprit:
+            runs.update_step(
+                db,
+                run_id=run_id,
+                name=name,
+                status=StepStatus.FAILED,
+                error_type=error_type,
+                error_message=message,
+            )
+        elif step.status == StepStatus.RUNNING:
+            runs.update_step(db, run_id=run_id, name=name, status=StepStatus.PENDING)
+    runs.finish_run(db, run, error_type=error_type, error_message=message)
+    trial = db.get_one(Trial, run.trial_id)
+    if trial.current_run_id == run.id and trial.status in (
+        TrialStatus.QUEUED,
+        TrialStatus.PROCESSING,
+    ):
+        capture.set_trial_status(db, trial, TrialStatus.FAILED)
+    if trial.kind == TrialKind.STATIC:
+        fail_queued_dependents(db, trial, run)
+
+
+def fail_queued_dependents(db: DbSession, static: Trial, run: Run) -> None:
+    dynamic = db.scalars(
+        select(Trial).where(
+            Trial.session_id == static.session_id,
+            Trial.kind == TrialKind.DYNAMIC,
+            Trial.current_run_id.is_not(None),
+        )
+    )
+    message = (
+        f"the static trial {static.name!r} failed (run {run.id}: {run.error_message}); "
+        "process the static trial first, then retry this run"
+    )
+    for trial in dynamic:
+        dep = db.get_one(Run, trial.current_run_id)
+        if dep.status != RunStatus.QUEUED or any(s.status != StepStatus.PENDING for s in dep.steps):
+            continue
+        runs.finish_run(db, dep, error_type="StaticTrialFailed", error_message=message)
+        if trial.status == TrialStatus.QUEUED:
+            capture.set_trial_status(db, trial, TrialStatus.FAILED)
+
+
+def static_model(db: DbSession, store: ArtifactStore, ctx: RunContext) -> Path:
+    """The scaled model of the session's static trial's current run, for a dynamic trial's IK.
+
+    Raises StaticPending while that run is queued or running, PipelineError ("process the
+    static trial first") when there is no such run, it failed, or it has no model.
+    """
+    name = ctx.trial_name
+    statics = list(
+        db.scalars(
+            select(Trial)
+            .where(Trial.session_id == ctx.session_id, Trial.kind == TrialKind.STATIC)
+            .order_by(Trial.id)
+        )
+    )
+    if not statics:
+        raise PipelineError(
+            f"trial {name!r}: session {ctx.session_id} has no static trial; add one and "
+            "process the static trial first (IK needs its scaled model)"
+        )
+    if len(statics) > 1:
+        raise PipelineError(
+            f"trial {name!r}: session {ctx.session_id} has {len(statics)} static trials "
+            f"({', '.join(repr(t.name) for t in statics)}); keep one"
+        )
+    static = statics[0]
+    run = db.get(Run, static.current_run_id) if static.current_run_id else None
+    if run is None:
+        raise PipelineError(
+            f"trial {name!r}: the static trial {static.name!r} has not been processed; "
+            "process the static trial first"
+        )
+    if run.status in (RunStatus.QUEUED, RunStatus.RUNNING):
+        raise StaticPending(name, run.id)
+    if run.status == RunStatus.FAILED:
+        raise PipelineError(
+            f"trial {name!r}: the static trial {static.name!r} failed (run {run.id}: "
+            f"{run.error_message}); process the static trial first"
+        )
+    key = db.scalar(
+        select(Artifact.storage_key).where(
+            Artifact.run_id == run.id, Artifact.kind == ArtifactKind.SCALED_OSIM
+        )
+    )
+    if key is None or not store.exists(key):
+        raise PipelineError(
+            f"trial {name!r}: the static trial {static.name!r}'s run {run.id} has no scaled "
+            "model; process the static trial first"
+        )
+    return store.path_for(key)

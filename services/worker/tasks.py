@@ -1,0 +1,331 @@
+"""The Celery tasks: one per pipeline step, plus `finalize`, each taking ids only.
+
+A task re-reads the run from the database (`context.load_run_context`), skips itself when its
+step is already done and its artifacts exist (a retry, a redelivery after a crash), calls the
+`pipeline.process` step, copies the step's files to their artifact keys, and records the step.
+
+Failures: a `PipelineError` (the user's data) fails the step with its message, the run and the
+trial, keeps earlier steps' artifacts and stops the chain, with no retry. Transient errors (the
+database or Redis unreachable, storage I/O) are retried with exponential backoff; when the
+retries run out they are recorded like any other failure, by `StepTask.on_failure`, which Celery
+also calls (in the worker's main process) when a hard time limit kills a task.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import os
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+from celery import Task, shared_task
+from celery.exceptions import SoftTimeLimitExceeded, TimeLimitExceeded
+from celery.signals import worker_process_init
+from kombu.exceptions import OperationalError as KombuOperationalError
+from sqlalchemy.exc import OperationalError, SQLAlchemyError
+
+from pipeline import process
+from pipeline.errors import PipelineError
+from services.db.enums import ArtifactKind, StepName
+from services.db.models import Run
+from services.db.session import dispose_engines, session_scope
+from services.settings import get_settings
+from services.storage import LocalArtifactStore
+from services.worker import records
+from services.worker.app import THREAD_ENV, get_worker_settings
+from services.worker.context import RunContext, load_run_context
+from services.worker.queues import STEPS_OF, TIME_LIMITS, TaskName
+from services.worker.records import Output, StaticPending, StepNotReady
+
+log = logging.getLogger(__name__)
+
+MAX_RETRIES = 5
+
+
+def _transient_errors() -> tuple[type[BaseException], ...]:
+    errors: list[type[BaseException]] = [
+        OperationalError,
+        KombuOperationalError,
+        OSError,
+        StepNotReady,
+    ]
+    try:
+        from redis.exceptions import ConnectionError as RedisConnectionError
+        from redis.exceptions import TimeoutError as RedisTimeoutError
+    except ImportError:  # the SQLite-only install has no redis client
+        return tuple(errors)
+    return (*errors, RedisConnectionError, RedisTimeoutError)
+
+
+TRANSIENT_ERRORS = _transient_errors()
+
+
+@worker_process_init.connect
+def limit_threads(**_: Any) -> None:
+    """One thread per worker process for BLAS/OpenMP, OpenCV and (via EnhancerConfig and the
+    pose sessions, whose default is 1) onnxruntime: concurrency comes from processes, and N
+    processes x all cores each would oversubscribe the machine. Also drop any database
+    connection inherited from the parent through fork."""
+    for var in THREAD_ENV:
+        os.environ[var] = "1"
+    import cv2
+
+    cv2.setNumThreads(1)
+    dispose_engines()
+
+
+def failure_message(name: TaskName, exc: BaseException) -> str:
+    limits = TIME_LIMITS[name]
+    step = name.value.removeprefix("markerflow.")
+    if isinstance(exc, PipelineError):
+        return str(exc)
+    if isinstance(exc, StaticPending):
+        return f"{exc}, and IK waited as long as it may; process the static trial first"
+    if isinstance(exc, SoftTimeLimitExceeded):
+        return (
+            f"{step} ran longer than its {limits.soft_s} s limit and was stopped; split the "
+            "recording into shorter trials"
+        )
+    if isinstance(exc, TimeLimitExceeded):
+        return f"{step} ran past its hard {limits.hard_s} s limit; its worker process was killed"
+    if isinstance(exc, TRANSIENT_ERRORS):
+        return f"gave up after {MAX_RETRIES} retries: {type(exc).__name__}: {exc}"
+    return f"internal error ({type(exc).__name__}: {exc}); see the worker log"
+
+
+class StepTask(Task):
+    """Base of every markerflow task: late acks, transient retries, failures recorded."""
+
+    acks_late = True
+    reject_on_worker_lost = True
+    # Expected failures: the worker logs them without a traceback (the step records why).
+    throws = (PipelineError, StaticPending)
+    autoretry_for = TRANSIENT_ERRORS
+    retry_backoff = 2
+    retry_backoff_max = 60
+    retry_jitter = True
+    max_retries = MAX_RETRIES
+
+    def on_failure(self, exc: Exception, task_id: str, args: Any, kwargs: Any, einfo: Any) -> None:
+        run_id = args[0] if args else kwargs.get("run_id")
+        name = TaskName(self.name)
+        if not isinstance(exc, PipelineError | StaticPending):
+            log.error("%s[%s] for run %s failed: %r", self.name, task_id, run_id, exc)
+        try:
+            with session_scope(get_settings().database_url) as db:
+                records.record_failure(db, run_id, STEPS_OF[name], exc, failure_message(name, exc))
+        except SQLAlchemyError:
+            # The run stays "running"; the log is all that is left to say why.
+            log.exception("could not record the failure of run %s (%s)", run_id, self.name)
+
+
+def _worker_id(task: Task) -> str:
+    return f"{task.request.hostname or socket.gethostname()} pid {os.getpid()}"
+
+
+def _skipped(run_id: int, name: TaskName, why: str) -> dict[str, Any]:
+    log.info("%s for run %s skipped: %s", name.value, run_id, why)
+    return {"run_id": run_id, "task": name.value, "skipped": why}
+
+
+def _outputs(ctx: RunContext, name: TaskName, camera: str | None) -> list[Output]:
+    wd = records.work_dir(ctx)
+    if name == TaskName.POSE:
+        assert camera is not None
+        return [
+            records.output(ctx, wd / "pose" / f"{camera}.npz", ArtifactKind.KEYPOINTS_2D, camera)
+        ]
+    if name == TaskName.TRIANGULATION:
+        return [records.output(ctx, wd / "keypoints.trc", ArtifactKind.KEYPOINTS_TRC)]
+    if name == TaskName.ENHANCEMENT:
+        return [records.output(ctx, wd / "markers.trc", ArtifactKind.MARKERS_TRC)]
+    if name == TaskName.SCALING:
+        path = process.scaled_model_path(ctx.out)
+        return [records.output(ctx, path, ArtifactKind.SCALED_OSIM)]
+    if name == TaskName.IK:
+        return [
+            records.output(ctx, wd / "kinematics.mot", ArtifactKind.KINEMATICS_MOT),
+            records.output(ctx, wd / "kinematics_marker_errors.sto", ArtifactKind.IK_ERRORS),
+        ]
+    raise ValueError(f"{name} writes no step outputs")
+
+
+#: The steps that must be done before a task starts (checked, since a duplicate delivery can
+#: run a chain's next task before this one's predecessor finished).
+REQUIRES: dict[TaskName, tuple[StepName, ...]] = {
+    TaskName.ENHANCEMENT: (StepName.TRIANGULATION,),
+    TaskName.SCALING: (StepName.ENHANCEMENT,),
+    TaskName.IK: (StepName.ENHANCEMENT,),
+}
+
+
+def _compute(ctx: RunContext, name: TaskName, camera: str | None, model: Path | None) -> dict:
+    if name == TaskName.POSE:
+        assert camera is not None
+        return process.step_pose(ctx.session, ctx.trial, camera, ctx.out, ctx.config)
+    if name == TaskName.TRIANGULATION:
+        return process.step_triangulation(ctx.session, ctx.trial, ctx.out, ctx.config)
+    if name == TaskName.ENHANCEMENT:
+        return process.step_enhancement(ctx.session, ctx.trial, ctx.out, ctx.config)
+    if name == TaskName.SCALING:
+        return process.step_scaling(ctx.session, ctx.out)
+    return process.step_ik(ctx.session, ctx.trial, ctx.out, model=model)
+
+
+def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None) -> dict:
+    """Everything a step task does; see the module docstring."""
+    settings = get_settings()
+    store = LocalArtifactStore.from_settings(settings)
+    steps = STEPS_OF[name]
+    worker = _worker_id(task)
+    model: Path | None = None
+    with session_scope(settings.database_url) as db:
+        if records.run_is_finished(db, run_id):
+            return _skipped(run_id, name, "the run is already done or failed")
+        ctx = load_run_context(db, store, run_id)
+        if camera is not None and camera not in ctx.cameras:
+            raise PipelineError(f"run {run_id} does not use camera {camera!r}")
+        outs = _outputs(ctx, name, camera)
+        if name == TaskName.POSE:
+            done = records.outputs_exist(db, store, run_id, outs)
+            if done:
+                records.sync_pose_step(db, store, ctx)
+        else:
+            done = records.steps_done(db, run_id, steps) and records.outputs_exist(
+                db, store, run_id, outs
+            )
+        if done:
+            records.touch_worker(db, run_id, worker=worker)
+            return _skipped(run_id, name, "done before, its artifacts exist")
+        if name == TaskName.TRIANGULATION and not records.sync_pose_step(db, store, ctx):
+            raise StepNotReady(f"run {run_id}: not every camera's 2D keypoints are in yet")
+        if not records.steps_done(db, run_id, REQUIRES.get(name, ())):
+            raise StepNotReady(f"run {run_id}: {name.value} needs {REQUIRES[name]} done first")
+        if name == TaskName.IK:
+            try:
+                model = records.static_model(db, store, ctx)
+            except StaticPending as exc:
+                wait = get_worker_settings()
+                raise task.retry(
+                    exc=exc, countdown=wait.static_wait_s, max_retries=wait.static_wait_tries
+                ) from exc
+        records.begin(db, run_id, steps, worker=worker)
+
+    start = time.perf_counter()
+    result = _compute(ctx, name, camera, model)
+    seconds = time.perf_counter() - start
+    stored = [(o, store.put_file(o.key, o.path)) for o in outs]
+    stem = name.value.removeprefix("markerflow.")
+    if camera is not None:
+        stem = f"{stem}-cam{ctx.camera_index[camera]}"
+    records.write_json(
+        records.work_dir(ctx) / "steps" / f"{stem}.json", {"result": result, "seconds": seconds}
+    )
+    with session_scope(settings.database_url) as db:
+        if name == TaskName.POSE:
+            out, obj = stored[0]
+            records.record_pose_camera(db, store, ctx, out, obj, seconds)
+        else:
+            records.register(db, run_id, steps[len(steps) // 2], stored)
+            records.finish_steps(db, run_id, steps, seconds)
+    return {"run_id": run_id, "task": name.value, "camera": camera, "seconds": seconds}
+
+
+def _report(ctx: RunContext, run: dict[str, Any], seconds: dict[str, Any]) -> dict[str, Any]:
+    import opensim
+
+    steps_dir = records.work_dir(ctx) / "steps"
+    steps = {p.stem: json.loads(p.read_text())["result"] for p in sorted(steps_dir.glob("*.json"))}
+    return {
+        "trial": ctx.trial_name,
+        "trial_id": ctx.trial_id,
+        "run_id": ctx.run_id,
+        "kind": ctx.kind.value,
+        "status": "done",
+        "steps": steps,
+        "seconds": seconds,
+        "versions": {
+            "markerflow": run["pipeline_version"],
+            "opensim": opensim.__version__,
+            **process.ALGORITHMS,
+            "models": run["model_versions"],
+        },
+        "config": json.loads(json.dumps(dataclasses.asdict(ctx.config), default=str)),
+        "settings": run["settings"],
+    }
+
+
+def finalize_run(task: Task, run_id: int) -> dict:
+    """Write report.json, mark steps that do not apply to the trial's kind done, and the run
+    and trial done."""
+    settings = get_settings()
+    store = LocalArtifactStore.from_settings(settings)
+    with session_scope(settings.database_url) as db:
+        if records.run_is_finished(db, run_id):
+            return _skipped(run_id, TaskName.FINALIZE, "the run is already done or failed")
+        ctx = load_run_context(db, store, run_id)
+        needed = records.applicable_steps(ctx.kind)
+        if not records.steps_done(db, run_id, needed):
+            raise StepNotReady(f"run {run_id}: not every step is done yet")
+        records.touch_worker(db, run_id, worker=_worker_id(task))
+        run = db.get_one(Run, run_id)
+        seconds = {s.name.value: s.seconds for s in run.steps if s.name in needed}
+        meta = {
+            "pipeline_version": run.pipeline_version,
+            "model_versions": run.model_versions,
+            "settings": run.settings,
+        }
+    out = records.output(ctx, records.work_dir(ctx) / "report.json", ArtifactKind.REPORT_JSON)
+    records.write_json(out.path, _report(ctx, meta, seconds))
+    obj = store.put_file(out.key, out.path)
+    with session_scope(settings.database_url) as db:
+        if records.run_is_finished(db, run_id):
+            return _skipped(run_id, TaskName.FINALIZE, "finished meanwhile")
+        records.register(db, run_id, needed[-1], [(out, obj)])
+        records.finish_run_done(db, run_id, needed)
+    return {"run_id": run_id, "task": TaskName.FINALIZE.value, "status": "done"}
+
+
+def _options(name: TaskName) -> dict[str, Any]:
+    limits = TIME_LIMITS[name]
+    return {
+        "name": name.value,
+        "bind": True,
+        "base": StepTask,
+        "soft_time_limit": limits.soft_s,
+        "time_limit": limits.hard_s,
+    }
+
+
+@shared_task(**_options(TaskName.POSE))
+def pose(self: Task, run_id: int, camera: str) -> dict:
+    return run_step(self, run_id, TaskName.POSE, camera)
+
+
+@shared_task(**_options(TaskName.TRIANGULATION))
+def triangulation(self: Task, run_id: int) -> dict:
+    return run_step(self, run_id, TaskName.TRIANGULATION)
+
+
+@shared_task(**_options(TaskName.ENHANCEMENT))
+def enhancement(self: Task, run_id: int) -> dict:
+    return run_step(self, run_id, TaskName.ENHANCEMENT)
+
+
+@shared_task(**_options(TaskName.SCALING))
+def scaling(self: Task, run_id: int) -> dict:
+    return run_step(self, run_id, TaskName.SCALING)
+
+
+@shared_task(**_options(TaskName.IK))
+def ik(self: Task, run_id: int) -> dict:
+    return run_step(self, run_id, TaskName.IK)
+
+
+@shared_task(**_options(TaskName.FINALIZE))
+def finalize(self: Task, run_id: int) -> dict:
+    return finalize_run(self, run_id)

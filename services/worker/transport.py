@@ -1,0 +1,234 @@
+"""Two kombu transports, each a small change to kombu's own so that `acks_late` holds.
+
+`Transport`: kombu's SQLAlchemy transport (the embedded, server-less broker), made crash-safe.
+
+The stock transport marks a message invisible when a worker takes it and never looks at it
+again: a worker killed mid-task (kill -9, power loss) loses the message, and acked ones pile up
+forever. Here, as with Redis, a taken message stays invisible until the worker acks it (then its
+row is deleted) or until `visibility_timeout` seconds pass, when it becomes visible again and is
+redelivered. A rejected-with-requeue or shutdown-restored message is made visible in place, not
+copied, so it is never delivered twice from two rows.
+
+Select it with broker_transport = "services.worker.transport:Transport" and a plain SQLAlchemy
+URL (`sqlite:///broker.db`); the transport options take `visibility_timeout` (seconds).
+
+`RedisTransport`: kombu's Redis transport, except that losing the broker connection while
+tasks are unacked no longer stops the worker. (With Celery 5.7 / kombu 5.7, closing the dead
+channel a second time, and acking a task that finished after the loss, find the transport torn
+down and raise AttributeError, which Celery treats as unrecoverable.) Nothing is lost by
+skipping those: Redis keeps unacked messages and redelivers them after the visibility timeout,
+and the redelivered task finds its step done.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from datetime import datetime, timedelta
+from queue import Empty
+from typing import Any
+
+from kombu.transport import redis as kombu_redis
+from kombu.transport import sqlalchemy as sqla
+from kombu.transport import virtual
+from kombu.utils.encoding import bytes_to_str
+from sqlalchemy import MetaData, Table, create_engine, delete, text, update
+
+log = logging.getLogger(__name__)
+
+DEFAULT_VISIBILITY_TIMEOUT_S = 3600
+# kombu's own options, which the stock transport strips before create_engine(**options).
+_NOT_ENGINE_OPTIONS = (
+    "queue_tablename",
+    "message_tablename",
+    "callback",
+    "errback",
+    "max_retries",
+    "interval_start",
+    "interval_step",
+    "interval_max",
+    "retry_errors",
+    "visibility_timeout",
+    "polling_interval",
+)
+
+
+class QoS(virtual.QoS):
+    def ack(self, delivery_tag: str) -> None:
+        self.channel.delete_delivered(delivery_tag)
+        super().ack(delivery_tag)
+
+    def reject(self, delivery_tag: str, requeue: bool = False) -> None:
+        if not requeue:
+            self.channel.delete_delivered(delivery_tag)
+        super().reject(delivery_tag, requeue=requeue)  # requeue -> Channel._restore
+
+
+class Channel(sqla.Channel):
+    QoS = QoS
+
+    def __init__(self, connection: Any, **kwargs: Any) -> None:
+        super().__init__(connection, **kwargs)
+        options = connection.client.transport_options
+        self.visibility_timeout = float(
+            options.get("visibility_timeout", DEFAULT_VISIBILITY_TIMEOUT_S)
+        )
+        self._next_restore = 0.0
+
+    # The delivery tag -> row id map lives on the transport: kombu may ack or reject a
+    # message on another channel of the same connection than the one that took it.
+    @property
+    def _rows(self) -> dict[str, int]:
+        return self.connection.delivered_rows
+
+    def _engine_from_config(self) -> Any:
+        conninfo = self.connection.client
+        options = {
+            k: v for k, v in conninfo.transport_options.items() if k not in _NOT_ENGINE_OPTIONS
+        }
+        return create_engine(conninfo.hostname, **options)
+
+    @property
+    def _table(self) -> Any:
+        return self.message_cls.__table__
+
+    def _get(self, queue: str) -> dict[str, Any]:
+        obj = self._get_or_create(queue)
+        if self.session.bind.name == "sqlite":
+            self.session.execute(text("BEGIN IMMEDIATE TRANSACTION"))
+        try:
+            self._restore_expired()
+            msg = (
+                self.session.query(self.message_cls)
+                .with_for_update()
+                .filter(self.message_cls.queue_id == obj.id)
+                .filter(self.message_cls.visible != False)  # noqa: E712 (SQL expression)
+                .order_by(self.message_cls.sent_at)
+                .order_by(self.message_cls.id)
+                .limit(1)
+                .first()
+            )
+            if msg is None:
+                raise Empty()
+            # `sent_at` is updated to now on every update: it records when it was taken.
+            msg.visible = False
+            payload = json.loads(bytes_to_str(msg.payload))
+            self._rows[payload["properties"]["delivery_tag"]] = msg.id
+            return payload
+        finally:
+            self.session.commit()
+
+    def _restore_expired(self) -> None:
+        """Make visible again every message taken more than visibility_timeout ago and not
+        acked since (its worker died). Checked at most every quarter of the timeout."""
+        now = time.monotonic()
+        if now < self._next_restore:
+            return
+        self._next_restore = now + min(self.visibility_timeout / 4, 30.0)
+        cutoff = datetime.now() - timedelta(seconds=self.visibility_timeout)
+        table = self._table
+        result = self.session.execute(
+            update(table)
+            .where(table.c.visible == False, table.c.timestamp < cutoff)  # noqa: E712
+            .values(visible=True)
+        )
+        if result.rowcount:
+            log.warning(
+                "redelivering %d message(s) not acked within %ss (a worker was lost)",
+                result.rowcount,
+                self.visibility_timeout,
+            )
+
+    def _restore(self, message: Any) -> None:
+        # Rejected with requeue, or unacked at shutdown: show the same row again.
+        row = self._rows.pop(message.delivery_tag, None)
+        if row is None:
+            super()._restore(message)
+            return
+        engine, _ = self._open()
+        with engine.begin() as conn:
+            conn.execute(update(self._table).where(self._table.c.id == row).values(visible=True))
+
+    def _restore_at_beginning(self, message: Any) -> None:
+        self._restore(message)
+
+    def delete_delivered(self, delivery_tag: str) -> None:
+        """Drop an acked message's row. Runs on whichever thread acks, so it uses its own
+        connection from the (thread-safe) engine, not the channel's session."""
+        row = self._rows.pop(delivery_tag, None)
+        if row is None:
+            return
+        engine, _ = self._open()
+        with engine.begin() as conn:
+            conn.execute(delete(self._table).where(self._table.c.id == row))
+
+
+class Transport(sqla.Transport):
+    Channel = Channel
+
+    def __init__(self, client: Any, **kwargs: Any) -> None:
+        super().__init__(client, **kwargs)
+        self.delivered_rows: dict[str, int] = {}
+
+
+class RedisQoS(kombu_redis.QoS):
+    """Redis QoS that leaves messages of a dead connection in Redis instead of crashing."""
+
+    def _torn_down(self) -> bool:
+        transport = self.channel.connection
+        return transport is None or transport.client is None
+
+    def restore_unacked(self, client: Any = None) -> None:
+        if client is None and self._torn_down():
+            log.warning(
+                "broker connection lost with %d unacked message(s); Redis redelivers them after "
+                "the visibility timeout",
+                len(self._delivered),
+            )
+            self._delivered.clear()
+            return
+        super().restore_unacked(client)
+
+    def ack(self, delivery_tag: str) -> None:
+        # A task that outlived its connection: it is redelivered, and skips itself as done.
+        if self._torn_down():
+            log.warning("cannot ack %s on a lost connection; it will be redelivered", delivery_tag)
+            virtual.QoS.ack(self, delivery_tag)
+            return
+        super().ack(delivery_tag)
+
+    def reject(self, delivery_tag: str, requeue: bool = False) -> None:
+        if self._torn_down():
+            log.warning("cannot reject %s on a lost connection", delivery_tag)
+            virtual.QoS.ack(self, delivery_tag)
+            return
+        super().reject(delivery_tag, requeue=requeue)
+
+
+class RedisChannel(kombu_redis.Channel):
+    QoS = RedisQoS
+
+
+class RedisTransport(kombu_redis.Transport):
+    Channel = RedisChannel
+
+
+def restore_all(url: str, message_tablename: str = "kombu_message") -> int:
+    """Make every taken-but-unacked message visible now; returns how many.
+
+    Only safe when no worker is running on this broker, e.g. when the embedded install starts
+    its single worker: whatever was taken then belonged to a worker that is gone.
+    """
+    engine = create_engine(url)
+    try:
+        with engine.begin() as conn:
+            if not engine.dialect.has_table(conn, message_tablename):
+                return 0
+            table = Table(message_tablename, MetaData(), autoload_with=conn)
+            result = conn.execute(
+                update(table).where(table.c.visible == False).values(visible=True)  # noqa: E712
+            )
+            return result.rowcount
+    finally:
+        engine.dispose()

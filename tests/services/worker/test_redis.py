@@ -1,0 +1,164 @@
+"""The server stack: PostgreSQL and a Redis of the test's own (a free port, AOF in tmp_path),
+restarted while a run is in the middle of a step and others are queued behind it."""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sqlalchemy import select
+
+from services.db.enums import RunStatus, StepName, StepStatus, TrialKind
+from services.db.models import Run, RunStep, Trial
+from services.db.session import session_scope
+from tests.scratch_db import scratch_database
+from tests.services.worker import scene
+from tests.services.worker.conftest import (
+    Stack,
+    artifact_rows,
+    make_stack,
+    start_stack,
+    wait_for,
+    wait_runs,
+)
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.integration,
+    pytest.mark.skipif(shutil.which("redis-server") is None, reason="needs redis-server"),
+]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class RedisServer:
+    """A redis-server whose queued messages survive a restart (append-only file)."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.port = _free_port()
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    @property
+    def url(self) -> str:
+        return f"redis://127.0.0.1:{self.port}/0"
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen(
+            [
+                "redis-server",
+                "--port",
+                str(self.port),
+                "--bind",
+                "127.0.0.1",
+                "--dir",
+                str(self.directory),
+                "--appendonly",
+                "yes",
+                "--appendfsync",
+                "always",
+                "--save",
+                "",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        wait_for(self._pings, 10, "redis-server to answer")
+
+    def _pings(self) -> bool:
+        done = subprocess.run(
+            ["redis-cli", "-p", str(self.port), "ping"], capture_output=True, text=True
+        )
+        return done.stdout.strip() == "PONG"
+
+    def shutdown(self) -> None:
+        subprocess.run(["redis-cli", "-p", str(self.port), "shutdown"], capture_output=True)
+        assert self.proc is not None
+        self.proc.wait(timeout=10)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            self.proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def redis_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Stack, RedisServer]]:
+    tmp = tmp_path_factory.mktemp("server")
+    redis = RedisServer(tmp)
+    redis.start()
+    try:
+        with scratch_database("postgresql", directory=tmp) as url:
+            settings, store = make_stack(tmp, url, redis_url=redis.url)
+            stack = start_stack(settings, store, tmp)
+            try:
+                yield stack, redis
+            finally:
+                stack.worker.stop()
+    finally:
+        redis.stop()
+
+
+def test_a_redis_restart_mid_run_loses_no_queued_work(
+    redis_stack: tuple[Stack, RedisServer],
+) -> None:
+    stack, redis = redis_stack
+    ids = scene.make_session(
+        stack.url,
+        stack.store,
+        stack.tmp,
+        {
+            "static": (TrialKind.STATIC, "static", None),
+            "long": (TrialKind.DYNAMIC, "sit_to_stand", 10.0),
+            "jump": (TrialKind.DYNAMIC, "drop_jump", None),
+        },
+    )
+    # One run at a time, as the API sends them; the dynamic runs' IK waits for the static run.
+    for name in ("long", "jump", "static"):
+        stack.dispatcher.enqueue_run(ids.trials[name].run_id)
+    long_run = ids.trials["long"].run_id
+
+    def ik_running() -> bool:
+        with session_scope(stack.url) as db:
+            step = db.scalar(
+                select(RunStep).where(RunStep.run_id == long_run, RunStep.name == StepName.IK)
+            )
+            return step.status == StepStatus.RUNNING
+
+    wait_for(ik_running, 60, "the long trial's IK to start", stack.worker)
+    redis.shutdown()
+    with session_scope(stack.url) as db:
+        pending = [r.id for r in db.scalars(select(Run)) if r.status != RunStatus.DONE]
+    assert long_run in pending
+    time.sleep(1.0)
+    redis.start()
+
+    run_ids = [t.run_id for t in ids.trials.values()]
+    wait_runs(stack, run_ids, timeout_s=90)
+    with session_scope(stack.url) as db:
+        for run_id in run_ids:
+            run = db.get_one(Run, run_id)
+            assert run.status == RunStatus.DONE, (run_id, run.error_type, run.error_message)
+            assert all(s.status == StepStatus.DONE for s in run.steps)
+    for run_id in run_ids:
+        keys = [r[2] for r in artifact_rows(stack.url, run_id)]
+        assert len(keys) == len(set(keys))
+        for key in keys:
+            assert stack.store.exists(key)
+
+    # The same dispatcher (the API's) still sends after the restart.
+    with session_scope(stack.url) as db:
+        again = scene.queue_run(db, db.get_one(Trial, ids.trials["jump"].trial_id)).id
+    stack.dispatcher.enqueue_run(again)
+    wait_runs(stack, [again], timeout_s=60)
+    with session_scope(stack.url) as db:
+        assert db.get_one(Run, again).status == RunStatus.DONE
