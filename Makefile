@@ -30,8 +30,11 @@ $(WEB)/node_modules/.package-lock.json: $(WEB)/package-lock.json
 $(DASHBOARD): $(WEB)/node_modules/.package-lock.json $(shell find $(WEB)/src $(WEB)/index.html $(WEB)/styles.css $(WEB)/build.mjs -type f 2>/dev/null)
 	cd $(WEB) && npm run build
 
+# The main job end to end: the embedded service (API + a queued worker), a synthetic
+# two-camera session uploaded over REST, processed, and compared with its truth.
+# `make demo KEEP=1` keeps the server (and the dashboard) up until Ctrl-C.
 demo: setup
-	$(BIN)/markerflow demo
+	$(BIN)/markerflow demo --service $(if $(KEEP),--keep,)
 
 lint: $(INSTALLED)
 	$(BIN)/ruff check .

@@ -31,8 +31,18 @@ def demo(
         bool, typer.Option(help="Skip video: start from synthetic 3D keypoints.")
     ] = False,
     seed: Annotated[int, typer.Option(help="Subject and motion seed.")] = 7,
+    service: Annotated[
+        bool, typer.Option(help="Through the embedded service: REST upload, queued workers.")
+    ] = False,
+    keep: Annotated[bool, typer.Option(help="With --service: keep the server up.")] = False,
+    port: Annotated[int, typer.Option(help="With --service: the API's port.")] = 8000,
 ) -> None:
     """Synthetic two-camera videos -> pose (stub) -> sync -> DLT -> filter -> enhance -> IK."""
+    if service:
+        from services.cli.service_demo import service_demo
+
+        service_demo(keep=keep, port=port)
+        return
     if from_keypoints:
         keypoints_demo(output=output, seed=seed)
         return

@@ -35,6 +35,7 @@ def main(
 def _register() -> None:
     # Imported here so each command module stays small and `models` works without OpenSim.
     from services.cli import (
+        batch_cmd,
         bench_cmd,
         calibrate_cmd,
         demo_cmd,
@@ -44,12 +45,16 @@ def _register() -> None:
         serve_cmd,
         synth_cmd,
         synth_session_cmd,
+        users_cmd,
     )
 
     synth_cmd.synth_app.command("session")(synth_session_cmd.synth_session)
     app.add_typer(synth_cmd.synth_app, name="synth")
     app.add_typer(bench_cmd.bench_app, name="bench")
     app.add_typer(calibrate_cmd.calibrate_app, name="calibrate")
+    app.add_typer(users_cmd.users_app, name="users")
+    app.add_typer(users_cmd.tokens_app, name="tokens")
+    app.add_typer(batch_cmd.batch_app, name="batch")
     app.command("enhance")(enhance_cmd.enhance_command)
     app.command("kinematics")(kinematics_cmd.kinematics)
     app.command("demo")(demo_cmd.demo)

@@ -1,0 +1,321 @@
+"""End-to-end stacks over real HTTP: API and Celery worker subprocesses, real databases.
+
+`pg_stack`: uvicorn running `services.api.production:create_production_app`, a `celery worker`,
+Redis db 13 (flushed first) as broker and results, a scratch PostgreSQL database.
+`embedded_stack`: `markerflow serve` (SQLite database, SQLite broker) in a scratch data dir.
+Both use the stub pose detector, so synthetic videos are enough.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+import zipfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import httpx
+import numpy as np
+import pytest
+import redis
+
+from pipeline.io.mot import read_mot
+from pipeline.io.trc import read_trc
+from pipeline.metrics import kinematic_error
+from pipeline.synthetic_session import SessionConfig, write_session
+from pipeline.trajectories import Coordinates
+from services.client import Client
+from services.db import accounts
+from services.db.migrate import upgrade_head
+from services.db.session import session_scope
+from services.settings import Settings
+from services.worker.embedded import worker_command, worker_env
+from tests.scratch_db import scratch_database
+
+SECRET = "e2e-tests-secret-value-not-the-default"
+REDIS_URL = "redis://127.0.0.1:6379/13"
+#: Small enough for the oversize check, large enough for the synthetic videos.
+MAX_UPLOAD_BYTES = 3_000_000
+EXTRA_ENV = {
+    "MARKERFLOW_SECRET_KEY": SECRET,
+    "MARKERFLOW_ENVIRONMENT": "test",
+    "MARKERFLOW_DEFAULT_POSE": "stub",
+    "MARKERFLOW_MAX_UPLOAD_BYTES": str(MAX_UPLOAD_BYTES),
+    "MARKERFLOW_WORKER_STATIC_WAIT_S": "1",
+    "MARKERFLOW_WORKER_SQLITE_POLLING_INTERVAL_S": "0.1",
+}
+RUN_TIMEOUT_S = 240.0
+MAX_ROT_MEAN_DEG = 8.0
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(check: Callable[[], bool], timeout_s: float, what: str, log: Path | None) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if check():
+            return
+        time.sleep(0.2)
+    tail = log.read_text(errors="replace")[-4000:] if log and log.is_file() else ""
+    pytest.fail(f"timed out after {timeout_s} s waiting for {what}\n{tail}")
+
+
+class Proc:
+    """A subprocess in its own process group, logging to a file; stop() ends the group."""
+
+    def __init__(self, cmd: list[str], env: dict[str, str], log_path: Path) -> None:
+        self.log_path = log_path
+        self._log: IO[bytes] = open(log_path, "ab")  # noqa: SIM115 (closed in stop)
+        self.proc = subprocess.Popen(
+            cmd,
+            env=env,
+            cwd=ROOT,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, sig: signal.Signals = signal.SIGINT, grace_s: float = 30.0) -> None:
+        if self.alive():
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                pass
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.proc.wait(timeout=10)
+        self._log.close()
+
+
+@dataclass
+class E2EStack:
+    base_url: str
+    database_url: str
+    settings: Settings
+    tmp: Path
+    procs: list[Proc]
+
+    def user(self, *, admin: bool = False) -> tuple[int, str]:
+        """A new user and its token, made in the data layer (as `markerflow users create`)."""
+        with session_scope(self.database_url) as db:
+            user, issued = accounts.create_user_with_token(
+                db, email=f"{uuid.uuid4().hex[:12]}@example.org", is_admin=admin
+            )
+            return user.id, issued.plaintext
+
+    def client(self, token: str | None) -> Client:
+        return Client(self.base_url, token, timeout_s=60.0)
+
+    def logs(self) -> str:
+        return "\n".join(p.log_path.read_text(errors="replace")[-3000:] for p in self.procs)
+
+
+def _healthy(url: str) -> bool:
+    try:
+        return httpx.get(f"{url}/api/v1/health", timeout=2.0).status_code == 200
+    except httpx.HTTPError:
+        return False
+
+
+@pytest.fixture(scope="session")
+def pg_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[E2EStack]:
+    tmp = tmp_path_factory.mktemp("pg_stack")
+    redis.Redis.from_url(REDIS_URL).flushdb()
+    with scratch_database("postgresql", directory=tmp) as url:
+        settings = Settings(
+            data_dir=tmp / "data",
+            database_url=url,
+            redis_url=REDIS_URL,
+            environment="test",
+            secret_key=SECRET,
+            max_upload_bytes=MAX_UPLOAD_BYTES,
+        )
+        settings.ensure_dirs()
+        upgrade_head(url)
+        env = worker_env(settings, EXTRA_ENV)
+        port = free_port()
+        worker = Proc(
+            worker_command(concurrency=2, pidfile=settings.data_dir / "worker.pid"),
+            env,
+            tmp / "worker.log",
+        )
+        api = Proc(
+            [
+                sys.executable,
+                "-m",
+                "uvicorn",
+                "--factory",
+                "services.api.production:create_production_app",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+            ],
+            env,
+            tmp / "api.log",
+        )
+        stack = E2EStack(f"http://127.0.0.1:{port}", url, settings, tmp, [worker, api])
+        try:
+            wait_for(lambda: _healthy(stack.base_url), 60, "the API", api.log_path)
+            wait_for(
+                lambda: " ready." in worker.log_path.read_text(errors="replace"),
+                60,
+                "the worker",
+                worker.log_path,
+            )
+            yield stack
+        finally:
+            api.stop()
+            worker.stop(signal.SIGTERM)
+            redis.Redis.from_url(REDIS_URL).flushdb()
+
+
+def markerflow_cmd() -> list[str]:
+    script = Path(sys.executable).with_name("markerflow")
+    if script.is_file():
+        return [str(script)]
+    return [sys.executable, "-c", "from services.cli.main import app; app()"]
+
+
+@pytest.fixture(scope="session")
+def embedded_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[E2EStack]:
+    tmp = tmp_path_factory.mktemp("embedded_stack")
+    data = tmp / "data"
+    env = {**os.environ, **EXTRA_ENV, "MARKERFLOW_DATA_DIR": str(data)}
+    for var in ("MARKERFLOW_REDIS_URL", "MARKERFLOW_DATABASE_URL", "MARKERFLOW_ARTIFACTS_DIR"):
+        env.pop(var, None)
+    port = free_port()
+    serve = Proc([*markerflow_cmd(), "serve", "--port", str(port)], env, tmp / "serve.log")
+    settings = Settings(data_dir=data, environment="test", secret_key=SECRET)
+    stack = E2EStack(f"http://127.0.0.1:{port}", settings.database_url, settings, tmp, [serve])
+    try:
+        wait_for(lambda: _healthy(stack.base_url), 90, "markerflow serve", serve.log_path)
+        yield stack
+    finally:
+        serve.stop(signal.SIGINT, grace_s=40.0)
+
+
+@pytest.fixture(scope="session")
+def video_session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two cameras, 960x540 (640x360 is too small for the stub), 2 s static + 2 s squat."""
+    root = tmp_path_factory.mktemp("video_session") / "session"
+    write_session(
+        root,
+        SessionConfig(motions=("static", "squat"), seed=11, duration_s=2.0, resolution=(960, 540)),
+    )
+    return root
+
+
+# -- the flow shared by the HTTP tests -------------------------------------------------------
+
+
+def upload_session(api: Client, root: Path) -> tuple[int, dict[str, int]]:
+    """Subject, calibrated session, trials and every camera's video, through the API."""
+    doc = json.loads((root / "session.json").read_text())
+    subj = doc["subject"]
+    subject = api.create_subject("synthetic", subj["height_m"], subj["mass_kg"], sex=subj["sex"])
+    calibration = doc["calibration"]
+    if isinstance(calibration, str):
+        calibration = json.loads((root / calibration).read_text())
+    session = api.create_session(subject["id"], calibration)
+    trials: dict[str, int] = {}
+    for t in doc["trials"]:
+        trial = api.create_trial(session["id"], t["name"], t["kind"])
+        for cam, rel in t["videos"].items():
+            up = api.upload(trial["id"], cam, root / rel)
+            assert up["kind"] == "video" and up["width"] == 960, up
+        trials[t["name"]] = trial["id"]
+    return session["id"], trials
+
+
+def find_first_frame(report: dict[str, Any], camera: str = "cam0") -> int:
+    """triangulation's `first_frame[camera]`, wherever the report's steps keep it."""
+
+    def walk(node: Any) -> int | None:
+        if isinstance(node, dict):
+            ff = node.get("first_frame")
+            if isinstance(ff, dict) and camera in ff:
+                return int(ff[camera])
+            for value in node.values():
+                found = walk(value)
+                if found is not None:
+                    return found
+        return None
+
+    found = walk(report.get("steps", {}))
+    assert found is not None, f"no first_frame in report steps {list(report.get('steps', {}))}"
+    return found
+
+
+def joint_angle_error(truth_dir: Path, report: dict[str, Any], mot: Path) -> dict[str, float]:
+    """kinematic_error of `mot` vs truth.mot, aligned on the report's first frame (cam0's
+    frame i shows truth frame i), as benchmarks/pipeline.py does."""
+    first = find_first_frame(report)
+    rate_hz = read_trc(truth_dir / "keypoints.trc").rate_hz
+    truth = read_mot(truth_dir / "truth.mot")
+    shifted = Coordinates(truth.names, truth.values, truth.times - first / rate_hz)
+    return kinematic_error(shifted, read_mot(mot)).summary()
+
+
+ZIP_MEMBERS = (
+    "CalibrationData/calibration.json",
+    "manifest.json",
+    "MarkerData/squat.trc",
+    "MarkerData/squat_keypoints.trc",
+    "OpenSimData/Kinematics/squat.mot",
+    "Reports/squat_report.json",
+    "Reports/static_report.json",
+)
+
+
+def full_flow(stack: E2EStack, root: Path, out: Path) -> dict[str, float]:
+    """Upload, process, wait, download and check against the truth; returns squat's errors."""
+    _, token = stack.user()
+    with stack.client(token) as api:
+        session_id, trials = upload_session(api, root)
+        queued = api.process_session(session_id)
+        assert {r["trial_id"] for r in queued} == set(trials.values())
+        runs = api.wait_runs([r["id"] for r in queued], timeout_s=RUN_TIMEOUT_S)
+        by_trial = {r["trial_id"]: r for r in runs}
+        for name, trial_id in trials.items():
+            run = by_trial[trial_id]
+            assert run["status"] == "done", (name, run, stack.logs())
+            assert api.trial(trial_id)["status"] == "done"
+        squat_run = by_trial[trials["squat"]]
+        files = api.download_run(squat_run["id"], out / "squat")
+        assert {"kinematics_mot", "report_json", "markers_trc", "keypoints_trc"} <= set(files)
+        report = json.loads(files["report_json"].read_text())
+        assert report["status"] == "done" and report["run_id"] == squat_run["id"]
+        errors = joint_angle_error(root / "truth" / "squat", report, files["kinematics_mot"])
+        assert np.isfinite(errors["rot_mean_deg"])
+        assert errors["rot_mean_deg"] < MAX_ROT_MEAN_DEG, errors
+
+        zip_path = api.download_session(session_id, out / "session.zip")
+        with zipfile.ZipFile(zip_path) as zf:
+            names = set(zf.namelist())
+            assert set(ZIP_MEMBERS) <= names, sorted(names)
+            assert any(n.startswith("OpenSimData/Model/") and n.endswith(".osim") for n in names)
+            assert (
+                zf.read("OpenSimData/Kinematics/squat.mot") == files["kinematics_mot"].read_bytes()
+            )
+            assert all(not n.startswith("/") and ".." not in n.split("/") for n in names)
+    return errors
