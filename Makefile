@@ -9,7 +9,7 @@ BENCH_OUT ?= bench-output
 WEB := services/dashboard/web
 DASHBOARD := services/dashboard/static/index.html
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench clean train-enhancer
 
 setup: $(INSTALLED) $(ASSETS) $(DASHBOARD)
 
@@ -48,6 +48,14 @@ bench: setup
 	$(BIN)/markerflow bench accuracy --quick --json $(BENCH_OUT)/accuracy.json
 	$(BIN)/python -m benchmarks.ik_speed
 
+# Train our own marker enhancer: data synthesis, training, ONNX export, evaluation.
+# PRESET=small fits a 2-core CPU in under 45 minutes; PRESET=full is sized for a GPU.
+PRESET ?= small
+TRAIN_OUT ?= training-output
+CMU_C3D := $(wildcard ../shared/mocap/cmu/*.c3d)
+train-enhancer: setup
+	$(BIN)/markerflow train run --preset $(PRESET) --out $(TRAIN_OUT)/$(PRESET) $(foreach f,$(CMU_C3D),--c3d $(f))
+
 clean:
 	rm -rf $(VENV) models/assets demo-output bench-output .pytest_cache .ruff_cache \
-		services/dashboard/static $(WEB)/node_modules tests/artifacts
+		services/dashboard/static $(WEB)/node_modules tests/artifacts training-output

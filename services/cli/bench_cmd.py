@@ -8,6 +8,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from pipeline.enhancer import DEFAULT_ENHANCER
+from services.cli.bench_service_cmd import service as bench_service
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
 
@@ -22,7 +24,7 @@ def accuracy(
     quick: Annotated[bool, typer.Option(help="Short clip of each motion (< 2 min).")] = False,
     motions: Annotated[str, typer.Option(help="Comma-separated subset of motions.")] = "",
     noise_mm: Annotated[float, typer.Option(help="Keypoint noise, std per axis.")] = 18.0,
-    enhancer: Annotated[str, typer.Option(help="Registry enhancer name.")] = "opencap-v0.3",
+    enhancer: Annotated[str, typer.Option(help="Registry enhancer name.")] = DEFAULT_ENHANCER,
     workdir: Annotated[Path | None, typer.Option(help="Keep OpenSim outputs here.")] = None,
 ) -> None:
     """IK on true markers vs enhanced markers vs raw keypoints, per motion (Table II metrics)."""
@@ -88,3 +90,6 @@ def pipeline_bench(
 
         write_json(result, json_path)
         console.print(f"wrote {json_path}")
+
+
+bench_app.command("service")(bench_service)

@@ -41,10 +41,12 @@ def _register() -> None:
         demo_cmd,
         enhance_cmd,
         kinematics_cmd,
+        mocap_cmd,
         process_cmd,
         serve_cmd,
         synth_cmd,
         synth_session_cmd,
+        train_cmd,
         users_cmd,
     )
 
@@ -55,6 +57,9 @@ def _register() -> None:
     app.add_typer(users_cmd.users_app, name="users")
     app.add_typer(users_cmd.tokens_app, name="tokens")
     app.add_typer(batch_cmd.batch_app, name="batch")
+    app.add_typer(train_cmd.train_app, name="train")
+    app.add_typer(mocap_cmd.mocap_app, name="mocap")
+    bench_cmd.bench_app.command("enhancers")(train_cmd.bench_enhancers)
     app.command("enhance")(enhance_cmd.enhance_command)
     app.command("kinematics")(kinematics_cmd.kinematics)
     app.command("demo")(demo_cmd.demo)

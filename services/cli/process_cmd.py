@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from pipeline.enhancer import DEFAULT_ENHANCER
 from pipeline.filtering import FilterConfig
 from pipeline.process import ProcessConfig, process_session
 from pipeline.session import load_session
@@ -26,7 +27,7 @@ def process(
         Path | None, typer.Option("-o", "--output", help="Default: SESSION/output")
     ] = None,
     pose: Annotated[str, typer.Option(help="'stub' or a registered pose model.")] = "auto",
-    enhancer: Annotated[str, typer.Option(help="Registry enhancer.")] = "opencap-v0.3",
+    enhancer: Annotated[str, typer.Option(help="Registry enhancer.")] = DEFAULT_ENHANCER,
     cutoff_hz: Annotated[float, typer.Option(help="Butterworth low-pass cutoff.")] = 12.0,
     cameras: Annotated[str, typer.Option(help="Comma-separated subset of cameras.")] = "",
 ) -> None:

@@ -31,6 +31,10 @@ def normalize_url(url: str | URL) -> URL:
     return parsed
 
 
+POOL_SIZE = 20
+POOL_OVERFLOW = 40
+
+
 def _is_memory(url: URL) -> bool:
     return url.database in (None, "", ":memory:")
 
@@ -39,6 +43,11 @@ def make_engine(url: str | URL, *, sqlite_foreign_keys: bool = True, **kwargs: A
     """A new engine for `url`. Migrations pass `sqlite_foreign_keys=False`: SQLite's batch
     mode rebuilds tables, and with foreign keys on, dropping the old table cascades."""
     parsed = normalize_url(url)
+    if not _is_memory(parsed):
+        # More connections than the API's 40 worker threads: a sync dependency's teardown also
+        # needs a thread, so a smaller pool starves under load (200 clients stalled at 5+10).
+        kwargs.setdefault("pool_size", POOL_SIZE)
+        kwargs.setdefault("max_overflow", POOL_OVERFLOW)
     if parsed.get_backend_name() != "sqlite":
         return create_engine(parsed, pool_pre_ping=True, **kwargs)
 

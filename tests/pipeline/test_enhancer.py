@@ -1,4 +1,5 @@
-"""Marker enhancer: the OpenCap contract, gap handling and validation, on the real v0.3 ONNX."""
+"""Marker enhancer: the OpenCap contract, gap handling and validation, on the real v0.3 ONNX
+(and our own model, which must honour the same contract)."""
 
 import numpy as np
 import onnxruntime as ort
@@ -9,6 +10,8 @@ from pipeline.enhancer import EnhancerConfig, enhance, load_enhancer, providers
 from pipeline.errors import InsufficientDataError, MissingKeypointsError, SubjectError
 from pipeline.markers import ANATOMICAL_MARKERS, BODY_FEATURES, BODY_RESPONSES, KEYPOINTS
 from pipeline.trajectories import MarkerTrajectories
+
+V03 = EnhancerConfig(model="opencap-v0.3")
 
 # A standing pose, metres, Y up, facing +X, right side at +Z.
 STANDING = {
@@ -44,7 +47,7 @@ def _keypoints(n_frames: int = 90, seed: int = 0) -> MarkerTrajectories:
 
 
 def test_shapes_names_and_anatomy() -> None:
-    res = enhance(_keypoints(), 1.75, 70.0)
+    res = enhance(_keypoints(), 1.75, 70.0, V03)
     assert res.markers.names == ANATOMICAL_MARKERS
     assert res.markers.positions.shape == (90, 43, 3)
     assert res.valid.all() and np.isfinite(res.markers.positions).all()
@@ -60,7 +63,7 @@ def test_shapes_names_and_anatomy() -> None:
 def test_matches_the_contract_computed_by_hand() -> None:
     """Recompute the body model with raw onnxruntime, step by step, and compare."""
     kp = _keypoints(40)
-    res = enhance(kp, 1.8, 80.0)
+    res = enhance(kp, 1.8, 80.0, V03)
     entry = load_registry().get("opencap-v0.3")
     x = kp.select(BODY_FEATURES).positions
     root = (kp.marker("RHip") + kp.marker("LHip"))[:, None] / 2
@@ -78,8 +81,8 @@ def test_translation_equivariant() -> None:
     kp = _keypoints(30)
     shift = np.array([3.0, 0.0, -2.0])
     moved = MarkerTrajectories(kp.names, kp.positions + shift, kp.rate_hz, kp.times)
-    a = enhance(kp, 1.7, 65.0).markers.positions
-    b = enhance(moved, 1.7, 65.0).markers.positions
+    a = enhance(kp, 1.7, 65.0, V03).markers.positions
+    b = enhance(moved, 1.7, 65.0, V03).markers.positions
     np.testing.assert_allclose(b - shift, a, atol=1e-5)
 
 
@@ -89,7 +92,7 @@ def test_short_gap_interpolated_long_gap_segmented() -> None:
     pos[30:34, KEYPOINTS.index("RKnee")] = np.nan  # 4 frames < 0.2 s: filled
     pos[60:80, KEYPOINTS.index("LAnkle")] = np.nan  # 20 frames: a real gap
     gappy = MarkerTrajectories(kp.names, pos, kp.rate_hz, kp.times)
-    res = enhance(gappy, 1.75, 70.0, EnhancerConfig(max_gap_s=0.1))
+    res = enhance(gappy, 1.75, 70.0, EnhancerConfig(model="opencap-v0.3", max_gap_s=0.1))
     assert list(res.filled_frames) == [30, 31, 32, 33]
     assert list(res.invalid_frames) == list(range(60, 80))
     assert res.segments["body"] == [(0, 60), (80, 120)]
@@ -100,20 +103,22 @@ def test_short_gap_interpolated_long_gap_segmented() -> None:
     # Arm markers do not depend on the ankle, so they stay valid through the body gap.
     assert np.isfinite(res.markers.positions[60:80, 35:]).all()
     # The segment after the gap is enhanced on its own: same as enhancing it alone.
-    alone = enhance(gappy.frames(80, 120), 1.75, 70.0, EnhancerConfig(max_gap_s=0.1))
+    alone = enhance(
+        gappy.frames(80, 120), 1.75, 70.0, EnhancerConfig(model="opencap-v0.3", max_gap_s=0.1)
+    )
     np.testing.assert_allclose(body[80:], alone.markers.select(BODY_RESPONSES).positions, atol=1e-6)
 
 
 def test_validation_errors_name_the_problem() -> None:
     kp = _keypoints(30)
     with pytest.raises(SubjectError, match="height 175"):
-        enhance(kp, 175.0, 70.0)
+        enhance(kp, 175.0, 70.0, V03)
     with pytest.raises(SubjectError, match="mass 5"):
-        enhance(kp, 1.75, 5.0)
+        enhance(kp, 1.75, 5.0, V03)
     with pytest.raises(MissingKeypointsError, match="RBigToe"):
-        enhance(kp.select([n for n in KEYPOINTS if n != "RBigToe"]), 1.75, 70.0)
+        enhance(kp.select([n for n in KEYPOINTS if n != "RBigToe"]), 1.75, 70.0, V03)
     with pytest.raises(InsufficientDataError, match="only 9 of 9"):
-        enhance(kp.frames(0, 9), 1.75, 70.0)
+        enhance(kp.frames(0, 9), 1.75, 70.0, V03)
 
 
 def test_sessions_cached_with_explicit_providers() -> None:
@@ -122,3 +127,17 @@ def test_sessions_cached_with_explicit_providers() -> None:
     assert a.body.session is b.body.session
     assert a.body.session.get_providers()[-1] == "CPUExecutionProvider"
     assert providers()[-1] == "CPUExecutionProvider"
+
+
+def test_our_default_model_honours_the_same_contract() -> None:
+    from pipeline.enhancer import DEFAULT_ENHANCER
+
+    kp = _keypoints(30)
+    res = enhance(kp, 1.75, 70.0)
+    assert res.model == DEFAULT_ENHANCER == "markerflow-lstm"
+    assert res.markers.positions.shape == (30, 43, 3) and res.valid.all()
+    shift = np.array([1.0, 0.0, 2.0])
+    moved = MarkerTrajectories(kp.names, kp.positions + shift, kp.rate_hz, kp.times)
+    np.testing.assert_allclose(
+        enhance(moved, 1.75, 70.0).markers.positions - shift, res.markers.positions, atol=1e-5
+    )

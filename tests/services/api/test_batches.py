@@ -44,7 +44,10 @@ def test_batch_over_ten_trials(
             api,
             alice,
             {
-                "filter": {"session_ids": [s["id"] for s in sessions], "enhancer": "opencap-v0.3"},
+                "filter": {
+                    "session_ids": [s["id"] for s in sessions],
+                    "enhancer": "markerflow-lstm",
+                },
                 "settings": {"filter_cutoff_hz": 6.0},
             },
         ),

@@ -4,6 +4,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from pipeline.enhancer import DEFAULT_ENHANCER
 from pipeline.synthetic_session import SessionConfig, write_session
 from services.cli.main import app
 
@@ -32,7 +33,7 @@ def test_process_from_video_to_kinematics(session_dir: Path, tmp_path: Path) -> 
     for trial in ("static", "squat", "sit_to_stand"):
         report = json.loads((out / trial / "report.json").read_text())
         assert report["status"] == "done"
-        assert report["versions"]["enhancer"] == "opencap-v0.3"
+        assert report["versions"]["enhancer"] == DEFAULT_ENHANCER
         assert report["config"]["pose"] == "stub"
         assert {"pose:cam0", "pose:cam1", "triangulation", "enhancement"} <= set(report["seconds"])
         assert (out / trial / "keypoints.trc").is_file()

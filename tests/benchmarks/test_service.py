@@ -1,0 +1,51 @@
+"""`markerflow bench service` smoke run: the whole stack with tiny counts."""
+
+from __future__ import annotations
+
+import math
+
+from benchmarks.service import ENDPOINTS, MB, ServiceBenchConfig, run, summary
+
+
+def _positive(x: float) -> bool:
+    return math.isfinite(x) and x > 0
+
+
+def test_service_benchmark_smoke() -> None:
+    config = ServiceBenchConfig(
+        clients=(2, 4),
+        requests_per_client=3,
+        upload_bytes=3 * MB,
+        overhead_trials=1,
+        batch_trials=1,
+        seed_sessions=1,
+        duration_s=1.5,
+        timeout_s=180.0,
+    )
+    result = run(config)
+
+    assert set(result["latency"]) == {"2", "4"}
+    for level in result["latency"].values():
+        assert set(level) == set(ENDPOINTS)
+        for v in level.values():
+            assert _positive(v["p50_ms"]) and _positive(v["p99_ms"])
+            assert v["p99_ms"] >= v["p50_ms"]
+
+    up = result["upload"]
+    assert up["bytes"] >= 3 * MB
+    assert _positive(up["seconds"]) and _positive(up["mb_per_s"])
+    assert math.isfinite(up["api_peak_rss_growth_mb"])
+    assert up["api_peak_rss_growth_mb"] < 100  # streamed, never held whole
+
+    q = result["queue_overhead_s"]
+    assert len(q["per_trial"]) == 1
+    assert all(math.isfinite(x) for x in q["per_trial"]) and math.isfinite(q["mean"])
+    assert q["detail"][0]["steps_s"] > 0 and q["detail"][0]["wall_s"] > q["detail"][0]["steps_s"]
+
+    b = result["batch"]
+    assert _positive(b["workers_1"]["trials_per_min"])
+    assert _positive(b["workers_2"]["trials_per_min"])
+    assert _positive(b["speedup"])
+
+    text = summary(result)
+    assert "trials/min" in text and "MB/s" in text and "p99" in text

@@ -1,0 +1,40 @@
+"""The typer commands the lead registers: train fit/export, mocap to-coordinates."""
+
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from services.cli.mocap_cmd import mocap_app
+from services.cli.train_cmd import train_app
+
+RUNNER = CliRunner()
+
+
+def test_fit_then_export(tiny_data: Path, tmp_path: Path) -> None:
+    for part in ("body", "arm"):
+        args = ["fit", "--data", str(tiny_data), "--out", str(tmp_path / part), "--part", part]
+        res = RUNNER.invoke(train_app, [*args, "--arch", "linear", "--max-minutes", "0.01"])
+        assert res.exit_code == 0, res.output
+        assert (tmp_path / part / "best.pt").is_file() and "best_epoch" in res.output
+    out = tmp_path / "model"
+    res = RUNNER.invoke(
+        train_app,
+        ["export", "--body", str(tmp_path / "body" / "best.pt"),
+         "--arm", str(tmp_path / "arm" / "best.pt"), "--out", str(out)],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert np.load(out / "body" / "mean.npy").shape == (47,)
+    assert (out / "arm" / "model.onnx").is_file()
+
+
+def test_unknown_preset_is_a_friendly_error(tmp_path: Path) -> None:
+    res = RUNNER.invoke(train_app, ["data", "--out", str(tmp_path), "--preset", "huge"])
+    assert res.exit_code == 1 and "unknown preset" in res.output
+
+
+def test_mocap_missing_file_is_a_friendly_error(tmp_path: Path) -> None:
+    res = RUNNER.invoke(
+        mocap_app, ["to-coordinates", str(tmp_path / "x.c3d"), "-o", str(tmp_path / "x.mot")]
+    )
+    assert res.exit_code == 1 and "no such C3D file" in res.output

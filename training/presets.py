@@ -1,0 +1,98 @@
+"""Named end-to-end configurations: ``small`` (a 2-core CPU, < 45 min) and ``full`` (a GPU).
+
+small: 20 subjects (16/2/2), 8 clips of each library motion, 120 procedural clips of 10 s and
+any C3D/.mot given: ~30 min of motion (+2 min from the six CMU files), 1 variant per clip;
+the paper's LSTMs (4 x 128 body, 5 x 128 arm) trained in parallel, one thread each, Adam at
+1e-3 (halved on a non-improving epoch) for at most 30 min, 300-batch epochs. Measured: 33 min
+end to end on the shared 2-core machine. full: 200 subjects, 60 clips per motion, 3000
+procedural clips (8 h), every clip on all 5 uniform variants (~50 h of frames, ~8 GB in RAM),
+the paper's rate (6e-5) and whole epochs (~45k batches) on CUDA. Not run here; an estimate,
+at a few ms per batch on one GPU and tens of epochs: several hours.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Final
+
+from pipeline.errors import PipelineError
+from training.dataset import DatasetConfig
+from training.models import ModelConfig
+from training.train import TrainConfig
+
+
+class PresetError(PipelineError):
+    """An unknown preset was asked for."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    description: str
+    data: DatasetConfig
+    body: TrainConfig
+    arm: TrainConfig
+    #: Train body and arm in two processes at once (two CPU cores).
+    parallel_parts: bool = True
+    #: bench enhancers --quick (True) or full after training.
+    bench_quick: bool = True
+    extra: dict = field(default_factory=dict)
+
+
+def _small() -> Preset:
+    body = TrainConfig(
+        part="body",
+        model=ModelConfig(arch="lstm"),
+        lr=1e-3,
+        max_epochs=60,
+        patience=3,
+        steps_per_epoch=300,
+        max_minutes=30.0,
+        val_windows=1024,
+        threads=1,
+    )
+    return Preset(
+        "small",
+        "CPU, 2 cores, < 45 min end to end: ~35 min of synthetic motion (+ any C3D), LSTMs",
+        DatasetConfig(n_subjects=20, library_clips_per_motion=8, procedural_clips=120, workers=2),
+        body,
+        replace(body, part="arm"),
+    )
+
+
+def _full() -> Preset:
+    body = TrainConfig(
+        part="body",
+        model=ModelConfig(arch="lstm"),
+        lr=6e-5,
+        schedule="plateau",
+        max_epochs=200,
+        patience=3,
+        steps_per_epoch=None,
+        val_windows=20000,
+        threads=4,
+    )
+    return Preset(
+        "full",
+        "one GPU: ~50 h of motion on 200 subjects x 5 variants, paper LSTMs at 6e-5",
+        DatasetConfig(
+            n_subjects=200,
+            library_clips_per_motion=60,
+            procedural_clips=3000,
+            renders_per_clip=5,
+            workers=8,
+        ),
+        body,
+        replace(body, part="arm"),
+        parallel_parts=False,
+        bench_quick=False,
+    )
+
+
+PRESETS: Final[dict[str, Preset]] = {"small": _small(), "full": _full()}
+
+
+def get_preset(name: str) -> Preset:
+    if name not in PRESETS:
+        raise PresetError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return PRESETS[name]
