@@ -36,7 +36,8 @@ from pipeline.trajectories import MarkerTrajectories
 
 log = logging.getLogger(__name__)
 
-DEFAULT_ENHANCER = "opencap-v0.3"
+#: Our own enhancer beat v0.3 on `markerflow bench enhancers` (3.8° vs 5.9° overall; see its card).
+DEFAULT_ENHANCER = "markerflow-lstm"
 HEIGHT_RANGE_M = (0.5, 2.5)
 MASS_RANGE_KG = (10.0, 300.0)
 
