@@ -4,6 +4,8 @@ PYTHON ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 INSTALLED := $(VENV)/.installed
+# Optional dependencies: `dev` (tests, lint, torch for training); the Docker image sets none.
+EXTRAS ?= dev
 ASSETS := models/assets/.verified
 BENCH_OUT ?= bench-output
 WEB := services/dashboard/web
@@ -16,7 +18,7 @@ setup: $(INSTALLED) $(ASSETS) $(DASHBOARD)
 $(INSTALLED): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip==26.3
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '$(if $(EXTRAS),.[$(EXTRAS)],.)'
 	touch $@
 
 $(ASSETS): models/manifest.toml $(INSTALLED)

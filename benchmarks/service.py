@@ -5,7 +5,8 @@ scratch, migrated SQLite database with the embedded SQLite broker, and real `cel
 subprocesses) and measures, side by side:
 
 1. GET latency p50/p99 of a few read endpoints under 50 and 200 concurrent clients
-   (httpx.AsyncClient, connection limit = clients, a fixed number of requests per client);
+   (aiohttp, connection limit = clients, a fixed number of requests per client), against
+   the API as 1 uvicorn process and then as 2 (`--workers 2`), with no worker running;
 2. upload throughput and the API process's peak-RSS growth while a large keypoints `.npz`
    streams in (generated on the fly, chunk by chunk: nothing that size is held in memory);
 3. queue overhead per trial: wall time from `POST /trials/{id}/process` to the run's
@@ -39,6 +40,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any
 
+import aiohttp
 import httpx
 import numpy as np
 
@@ -57,6 +59,8 @@ Progress = Callable[[str], None]
 class ServiceBenchConfig:
     quick: bool = False
     clients: tuple[int, ...] = (50, 200)
+    #: The latency is measured against the API run as this many uvicorn processes, in turn.
+    api_processes: tuple[int, ...] = (1, 2)
     #: Requests each client sends to each endpoint (bounded, so the run is bounded).
     requests_per_client: int = 10
     #: Per endpoint and level: clients send no new request after this many seconds, and one
@@ -305,15 +309,17 @@ def _start_worker(settings: Any, env: dict[str, str], tmp: Path, concurrency: in
     return proc
 
 
-def _start_api(env: dict[str, str], tmp: Path) -> tuple[_Proc, str]:
+def _start_api(env: dict[str, str], tmp: Path, processes: int = 1) -> tuple[_Proc, str]:
     port = _free_port()
     cmd = [sys.executable, "-m", "uvicorn", "--factory"]
     cmd += ["services.api.production:create_production_app", "--host", "127.0.0.1"]
     cmd += ["--port", str(port), "--log-level", "warning", "--no-access-log"]
+    if processes > 1:
+        cmd += ["--workers", str(processes)]
     # Longer than any gap in the load, so no idle keep-alive connection is closed under a
     # client that is about to reuse it (uvicorn's default is 5 s).
     cmd += ["--timeout-keep-alive", "120"]
-    proc = _Proc(cmd, env, tmp / "api.log")
+    proc = _Proc(cmd, env, tmp / f"api{processes}.log")
     base = f"http://127.0.0.1:{port}"
 
     def healthy() -> bool:
@@ -341,12 +347,17 @@ def _pct(values: list[float], q: float) -> float:
 
 
 async def _hammer(
-    client: httpx.AsyncClient, path: str, clients: int, per_client: int, budget_s: float
+    client: aiohttp.ClientSession, path: str, clients: int, per_client: int, budget_s: float
 ) -> dict[str, Any]:
     """`clients` coroutines, each sending `per_client` GETs of `path` one after another
     (none started after `budget_s`). Latencies are of the 200 responses only."""
+
+    async def get() -> tuple[int, str]:
+        async with client.get(path) as r:
+            return r.status, await r.text()
+
     # Warm-up: open the connections and touch the code path.
-    await asyncio.gather(*(client.get(path) for _ in range(clients)), return_exceptions=True)
+    await asyncio.gather(*(get() for _ in range(clients)), return_exceptions=True)
     latencies: list[float] = []
     errors: Counter[str] = Counter()
     first_error: list[str] = []
@@ -359,13 +370,13 @@ async def _hammer(
                 continue
             t0 = time.perf_counter()
             try:
-                r = await client.get(path)
-            except httpx.TransportError as exc:
+                status, text = await get()
+            except (aiohttp.ClientError, TimeoutError) as exc:
                 errors[type(exc).__name__] += 1
                 continue
-            if r.status_code != 200:
-                errors[str(r.status_code)] += 1
-                first_error[:] = first_error or [r.text[:300]]
+            if status != 200:
+                errors[str(status)] += 1
+                first_error[:] = first_error or [text[:300]]
                 continue
             latencies.append(time.perf_counter() - t0)
 
@@ -383,16 +394,16 @@ async def _hammer(
     }
 
 
-async def _drain(client: httpx.AsyncClient, probe: str, timeout_s: float) -> bool:
+async def _drain(client: aiohttp.ClientSession, probe: str, timeout_s: float) -> bool:
     """Wait until an authenticated GET is answered promptly again, so requests left queued in
     the API by the previous measurement do not count against the next one."""
     deadline = time.perf_counter() + timeout_s
     while time.perf_counter() < deadline:
         try:
-            r = await client.get(probe, timeout=5.0)
-            if r.status_code == 200:
-                return True
-        except httpx.TransportError:
+            async with client.get(probe, timeout=aiohttp.ClientTimeout(total=5.0)) as r:
+                if r.status == 200:
+                    return True
+        except (aiohttp.ClientError, TimeoutError):
             pass
         await asyncio.sleep(1.0)
     return False
@@ -401,10 +412,14 @@ async def _drain(client: httpx.AsyncClient, probe: str, timeout_s: float) -> boo
 async def _latency_level(
     base: str, token: str, paths: dict[str, str], clients: int, config: ServiceBenchConfig
 ) -> dict[str, dict[str, Any]]:
-    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
-    headers = {"Authorization": f"Bearer {token}"}
-    async with httpx.AsyncClient(
-        base_url=base, headers=headers, limits=limits, timeout=config.request_timeout_s
+    # aiohttp, not httpx: on 2 shared cores httpx's client spent about twice the API's CPU,
+    # so the latencies measured mostly the load generator.
+    connector = aiohttp.TCPConnector(limit=clients, keepalive_timeout=120)
+    async with aiohttp.ClientSession(
+        base_url=base,
+        headers={"Authorization": f"Bearer {token}"},
+        connector=connector,
+        timeout=aiohttp.ClientTimeout(total=config.request_timeout_s),
     ) as client:
         out: dict[str, dict[str, Any]] = {}
         drain_s = 2 * config.request_timeout_s
@@ -712,8 +727,17 @@ def run(config: ServiceBenchConfig, progress: Progress | None = None) -> dict[st
             procs.append(worker)
             batch2 = measure_batch(client, batch_trials, worker, config)
             # Last: at high concurrency the API may stall for a while (see error_kinds).
-            say(f"latency: {', '.join(map(str, config.clients))} clients")
-            latency = measure_latency(base, seeded.token, paths, config)
+            worker.stop()  # idle by now; its broker polling would only add noise
+            procs.remove(worker)
+            latency: dict[str, Any] = {}
+            for n in config.api_processes:
+                if n != 1:
+                    api.stop()
+                    procs.remove(api)
+                    api, base = _start_api(env, tmp, processes=n)
+                    procs.append(api)
+                say(f"latency: {', '.join(map(str, config.clients))} clients, {n} API process(es)")
+                latency[str(n)] = measure_latency(base, seeded.token, paths, config)
 
         return {
             "config": {
@@ -727,7 +751,8 @@ def run(config: ServiceBenchConfig, progress: Progress | None = None) -> dict[st
                 "cpu_count": os.cpu_count(),
                 "endpoints": paths,
             },
-            "latency": latency,
+            "latency": latency.get("1") or next(iter(latency.values())),
+            "latency_by_api_processes": latency,
             "upload": upload,
             "queue_overhead_s": overhead,
             "batch": {
@@ -756,36 +781,42 @@ def _ratio(a: float | None, b: float | None) -> str:
     return "-" if a is None or b is None else f"{a / b:.2f}x"
 
 
-def summary(result: dict[str, Any]) -> str:
-    lines = ["## API latency (ms)", ""]
-    levels = list(result["latency"])
+def _latency_tables(latency: dict[str, Any], processes: int) -> list[str]:
+    lines = [f"## API latency (ms), {processes} API process{'es' if processes > 1 else ''}", ""]
+    levels = list(latency)
     head = "| endpoint | " + " | ".join(f"p50 @{c} | p99 @{c}" for c in levels)
     ratio = len(levels) == 2
     if ratio:
         head += f" | p50 ratio {levels[1]}/{levels[0]} | p99 ratio"
     lines += [head + " |", "|" + "---|" * (1 + 2 * len(levels) + 2 * ratio)]
-    for name in result["latency"][levels[0]]:
+    for name in latency[levels[0]]:
         cells = []
         for c in levels:
-            v = result["latency"][c][name]
+            v = latency[c][name]
             cells += [_ms(v["p50_ms"]), _ms(v["p99_ms"])]
         if ratio:
-            a, b = result["latency"][levels[0]][name], result["latency"][levels[1]][name]
+            a, b = latency[levels[0]][name], latency[levels[1]][name]
             cells += [_ratio(b["p50_ms"], a["p50_ms"]), _ratio(b["p99_ms"], a["p99_ms"])]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "| endpoint | " + " | ".join(f"ok req/s @{c} | errors @{c}" for c in levels)]
     lines[-1] += " |"
     lines.append("|" + "---|" * (1 + 2 * len(levels)))
-    for name in result["latency"][levels[0]]:
+    for name in latency[levels[0]]:
         cells = []
         for c in levels:
-            v = result["latency"][c][name]
+            v = latency[c][name]
             kinds = ", ".join(f"{k}: {n}" for k, n in v["error_kinds"].items()) or "0"
             cells += [f"{v['rps']:.0f}", f"{v['errors']} ({kinds})" if v["errors"] else kinds]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
+def summary(result: dict[str, Any]) -> str:
+    lines: list[str] = []
+    for n, latency in result["latency_by_api_processes"].items():
+        lines += _latency_tables(latency, int(n))
     u = result["upload"]
     lines += [
-        "",
         "## Upload",
         "",
         f"{u['bytes'] / MB:.0f} MB in {u['seconds']:.2f} s = **{u['mb_per_s']:.0f} MB/s**; "

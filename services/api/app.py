@@ -13,6 +13,7 @@ from pathlib import Path
 
 from fastapi import APIRouter, FastAPI
 
+from services.api.db_gate import DbGate, set_thread_limit
 from services.api.dispatch import Dispatcher, UnconfiguredDispatcher
 from services.api.errors import install_error_handlers
 from services.api.processing import pipeline_version
@@ -64,6 +65,7 @@ def create_app(
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.ensure_dirs()
+        set_thread_limit()
         yield
 
     app = FastAPI(
@@ -74,6 +76,7 @@ def create_app(
         lifespan=lifespan,
     )
     app.state.settings = settings
+    app.state.db_gate = DbGate()
     app.state.store = store if store is not None else LocalArtifactStore.from_settings(settings)
     app.state.dispatcher = dispatcher if dispatcher is not None else UnconfiguredDispatcher()
     install_error_handlers(app)

@@ -3,13 +3,16 @@ current user, paging, and the ownership checks (another user's id answers 404)."
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from typing import Annotated
 
+import anyio
+import anyio.to_thread
 from fastapi import Depends, Path, Query, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
+from services.api.db_gate import DbGate, DbLease
 from services.api.dispatch import Dispatcher
 from services.api.errors import ApiError, not_found
 from services.api.schemas.common import MAX_ID
@@ -28,13 +31,28 @@ def get_settings_dep(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 
 
-def get_db(settings: SettingsDep) -> Iterator[Session]:
-    """One session per request. CRUD functions flush; routes commit what they change."""
-    with get_sessionmaker(settings.database_url)() as session:
-        yield session
+async def get_db(request: Request, settings: SettingsDep) -> AsyncIterator[Session]:
+    """One session per request, inside the app's DbGate (see services.api.db_gate).
+    CRUD functions flush; routes commit what they change."""
+    gate: DbGate = request.app.state.db_gate
+    async with gate.held() as lease:
+        request.state.db_lease = lease
+        session = get_sessionmaker(settings.database_url)()
+        try:
+            yield session
+        finally:
+            # Closing may roll back (I/O): off the loop, on a thread of its own, and to the
+            # end even if the client went away, so the connection returns to the pool.
+            with anyio.CancelScope(shield=True):
+                await anyio.to_thread.run_sync(session.close, limiter=anyio.CapacityLimiter(1))
 
 
 SessionDep = Annotated[Session, Depends(get_db)]
+
+
+def db_lease(request: Request) -> DbLease:
+    """This request's place in the DbGate (needs SessionDep resolved first)."""
+    return request.state.db_lease
 
 
 def get_store(request: Request) -> ArtifactStore:
@@ -74,7 +92,7 @@ def get_current_user(
     user = accounts.authenticate_token(db, credentials.credentials)
     if user is None:
         raise _unauthorized("invalid or revoked token")
-    db.commit()  # keep the token's last_used_at
+    db.commit()  # keep last_used_at when it was touched; otherwise a no-op
     return user
 
 

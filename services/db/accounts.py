@@ -11,6 +11,7 @@ import hashlib
 import hmac
 import secrets
 from dataclasses import dataclass
+from datetime import datetime, timedelta
 
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
@@ -23,6 +24,9 @@ from services.db.models import ApiToken, User
 TOKEN_PREFIX = "mf_"
 DISPLAY_PREFIX_LEN = 8
 MAX_TOKEN_LEN = 128
+#: `last_used_at` is rewritten at most this often. Writing it on every request made each GET
+#: a write transaction, and SQLite's single writer then serialised all readers under load.
+TOKEN_TOUCH_INTERVAL = timedelta(minutes=1)
 
 
 @dataclass(frozen=True)
@@ -86,10 +90,12 @@ def create_user_with_token(
     return user, create_token(db, user, name=token_name)
 
 
-def authenticate_token(db: Session, plaintext: str) -> User | None:
+def authenticate_token(db: Session, plaintext: str, *, now: datetime | None = None) -> User | None:
     """The user owning this live token, or None (unknown, malformed or revoked).
 
     Candidates are found by their clear prefix; the hashes are compared in constant time.
+    The token's `last_used_at` is updated (flushed) only when it is older than
+    TOKEN_TOUCH_INTERVAL, so most calls change nothing.
     """
     if not plaintext.startswith(TOKEN_PREFIX) or len(plaintext) > MAX_TOKEN_LEN:
         return None
@@ -106,8 +112,11 @@ def authenticate_token(db: Session, plaintext: str) -> User | None:
             match = candidate
     if match is None:
         return None
-    match.last_used_at = utcnow()
-    db.flush()
+    now = now or utcnow()
+    last = match.last_used_at
+    if last is None or now - last >= TOKEN_TOUCH_INTERVAL:
+        match.last_used_at = now
+        db.flush()
     return match.user
 
 

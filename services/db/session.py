@@ -31,8 +31,10 @@ def normalize_url(url: str | URL) -> URL:
     return parsed
 
 
-POOL_SIZE = 20
-POOL_OVERFLOW = 40
+# The API lets 32 requests use the database at once (services.api.db_gate); the pool keeps
+# that many connections open, since each overflow connection is opened and closed per use.
+POOL_SIZE = 32
+POOL_OVERFLOW = 8
 
 
 def _is_memory(url: URL) -> bool:
@@ -44,8 +46,6 @@ def make_engine(url: str | URL, *, sqlite_foreign_keys: bool = True, **kwargs: A
     mode rebuilds tables, and with foreign keys on, dropping the old table cascades."""
     parsed = normalize_url(url)
     if not _is_memory(parsed):
-        # More connections than the API's 40 worker threads: a sync dependency's teardown also
-        # needs a thread, so a smaller pool starves under load (200 clients stalled at 5+10).
         kwargs.setdefault("pool_size", POOL_SIZE)
         kwargs.setdefault("max_overflow", POOL_OVERFLOW)
     if parsed.get_backend_name() != "sqlite":

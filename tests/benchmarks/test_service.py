@@ -24,12 +24,16 @@ def test_service_benchmark_smoke() -> None:
     )
     result = run(config)
 
-    assert set(result["latency"]) == {"2", "4"}
-    for level in result["latency"].values():
-        assert set(level) == set(ENDPOINTS)
-        for v in level.values():
-            assert _positive(v["p50_ms"]) and _positive(v["p99_ms"])
-            assert v["p99_ms"] >= v["p50_ms"]
+    assert set(result["latency_by_api_processes"]) == {"1", "2"}
+    assert result["latency"] == result["latency_by_api_processes"]["1"]
+    for latency in result["latency_by_api_processes"].values():
+        assert set(latency) == {"2", "4"}
+        for level in latency.values():
+            assert set(level) == set(ENDPOINTS)
+            for v in level.values():
+                assert v["errors"] == 0, v
+                assert _positive(v["p50_ms"]) and _positive(v["p99_ms"])
+                assert v["p99_ms"] >= v["p50_ms"]
 
     up = result["upload"]
     assert up["bytes"] >= 3 * MB
@@ -49,3 +53,4 @@ def test_service_benchmark_smoke() -> None:
 
     text = summary(result)
     assert "trials/min" in text and "MB/s" in text and "p99" in text
+    assert "2 API processes" in text

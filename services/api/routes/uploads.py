@@ -14,7 +14,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.requests import ClientDisconnect
 
 from services.api.calibration import camera_names
-from services.api.deps import OwnedTrial, SessionDep, SettingsDep, StoreDep
+from services.api.deps import OwnedTrial, SessionDep, SettingsDep, StoreDep, db_lease
 from services.api.errors import ApiError
 from services.api.multipart import (
     FILE_FIELD,
@@ -245,7 +245,9 @@ async def put_upload(
         raise UploadTooLargeError("request body", max_bytes)
 
     try:
-        stored = await run_in_threadpool(_store_upload, request, trial, max_bytes, store)
+        # The body may take minutes and needs no database: let other requests have the slot.
+        async with db_lease(request).paused():
+            stored = await run_in_threadpool(_store_upload, request, trial, max_bytes, store)
     except MultipartError as exc:
         status_code = (
             status.HTTP_415_UNSUPPORTED_MEDIA_TYPE

@@ -1,12 +1,14 @@
 from __future__ import annotations
 
 import hashlib
+from datetime import UTC, datetime, timedelta
 
 import pytest
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from services.db.accounts import (
+    TOKEN_TOUCH_INTERVAL,
     authenticate_token,
     create_token,
     create_user,
@@ -32,6 +34,25 @@ def test_issued_token_authenticates_and_is_stored_only_as_hash(db: Session) -> N
     assert authenticate_token(db, issued.plaintext) == user
     assert issued.token.last_used_at is not None
     assert issued.token.last_used_at.tzinfo is not None
+
+
+def test_last_used_at_is_rewritten_at_most_once_per_interval(db: Session, owner: User) -> None:
+    issued = create_token(db, owner, name="poller")
+    first = datetime(2026, 1, 1, 12, 0, tzinfo=UTC)
+    assert authenticate_token(db, issued.plaintext, now=first) == owner
+    db.commit()
+
+    # A poller's next requests change nothing, so they stay read-only transactions.
+    soon = first + TOKEN_TOUCH_INTERVAL - timedelta(seconds=1)
+    assert authenticate_token(db, issued.plaintext, now=soon) == owner
+    db.expire_all()
+    assert db.get(ApiToken, issued.token.id).last_used_at == first
+
+    later = first + TOKEN_TOUCH_INTERVAL
+    assert authenticate_token(db, issued.plaintext, now=later) == owner
+    db.commit()
+    db.expire_all()
+    assert db.get(ApiToken, issued.token.id).last_used_at == later
 
 
 @pytest.mark.parametrize(
