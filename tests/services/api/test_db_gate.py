@@ -5,8 +5,10 @@ not hold the gate."""
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Coroutine
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any, TypeVar
 
 import httpx
 import pytest
@@ -19,6 +21,14 @@ from services.storage import LocalArtifactStore
 from tests.services.api.factory import API, Account, Api, video_bytes
 
 pytestmark = pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")
+
+T = TypeVar("T")
+
+
+def _run(coro: Coroutine[Any, Any, T]) -> T:
+    """asyncio.run on a thread of its own: the browser tests leave a loop running on this one."""
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(asyncio.run, coro).result()
 
 
 def _client(settings: Settings, store: LocalArtifactStore, gate: DbGate) -> httpx.AsyncClient:
@@ -43,7 +53,7 @@ def test_five_times_more_requests_than_threads_all_succeed(
         return [r.status_code for r in responses]
 
     # Without the gate this deadlocked until the pool's 30 s checkout timeout, then 500s.
-    codes = asyncio.run(asyncio.wait_for(burst(), timeout=25))
+    codes = _run(asyncio.wait_for(burst(), timeout=25))
     assert codes == [200] * n
 
 
@@ -90,4 +100,4 @@ def test_an_upload_streaming_in_frees_its_place_in_the_gate(
             put = await asyncio.wait_for(upload, timeout=20)
         return read.status_code, put.status_code
 
-    assert asyncio.run(scenario()) == (200, 201)
+    assert _run(scenario()) == (200, 201)
