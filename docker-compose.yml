@@ -22,6 +22,9 @@ x-markerflow: &markerflow
 services:
   postgres:
     image: postgres:16
+    # An API process may hold 40 connections (a pool of 32 + 8), each worker process a few:
+    # the default of 100 would be tight with 2 API processes and scaled workers.
+    command: ["postgres", "-c", "max_connections=200"]
     environment:
       POSTGRES_USER: markerflow
       POSTGRES_PASSWORD: markerflow
