@@ -95,54 +95,6 @@ class ServiceBenchConfig:
         )
 
 
-# --- synthetic session (two cameras, 2D keypoints), as tests/services/worker/scene.py ---
-
-
-def _look_at(centre: np.ndarray, target: np.ndarray) -> np.ndarray:
-    z = target - centre
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z])
-
-
-def _cameras() -> list[Any]:
-    from pipeline.camera import Camera
-
-    out = []
-    for name, azimuth_deg in (("cam0", 45.0), ("cam1", -45.0)):
-        a = np.deg2rad(azimuth_deg)
-        centre = np.array([4.0 * np.cos(a), 1.2, 4.0 * np.sin(a)])
-        R = _look_at(centre, np.array([0.0, 0.8, 0.0]))
-        K = np.array([[900.0, 0.0, 640.0], [0.0, 900.0, 360.0], [0.0, 0.0, 1.0]])
-        out.append(Camera(name, K, np.zeros(5), (1280, 720), R, -R @ centre))
-    return out
-
-
-def _keypoint_npz(trial: Any, camera: Any, path: Path) -> Path:
-    from pipeline.markers import KEYPOINTS
-    from pipeline.pose.keypoint_files import write_keypoints_npz
-    from pipeline.pose.layouts import BODY_25
-    from pipeline.pose.result import PoseResult
-
-    kp = trial.keypoints_clean
-    pos = kp.positions.copy()
-    t = np.arange(kp.n_frames) / RATE_HZ
-    raise_m = 0.35 * np.exp(-(((t - 0.3) / 0.08) ** 2))  # the sync gesture
-    pos[:, KEYPOINTS.index("RWrist"), 1] += raise_m
-    pos[:, KEYPOINTS.index("RElbow"), 1] += 0.5 * raise_m
-    uv = camera.project(pos.reshape(-1, 3)).reshape(kp.n_frames, len(KEYPOINTS), 2)
-    body25 = np.full((kp.n_frames, BODY_25.n_keypoints, 3), np.nan)
-    body25[..., 2] = 0.0
-    for j, name in enumerate(KEYPOINTS):
-        if name in BODY_25.names:
-            i = BODY_25.names.index(name)
-            body25[:, i, :2] = uv[:, j]
-            body25[:, i, 2] = 0.9
-    write_keypoints_npz(path, PoseResult(body25, BODY_25, "synthetic", RATE_HZ))
-    return path
-
-
 @dataclass
 class Seeded:
     token: str
@@ -159,19 +111,25 @@ def _seed(url: str, settings: Any, config: ServiceBenchConfig, tmp: Path) -> See
     from pipeline.camera import cameras_to_dict
     from pipeline.enhancer import DEFAULT_ENHANCER
     from pipeline.synthetic import synthesize_trial
+    from pipeline.synthetic_views import fixed_pair, write_keypoint_upload
     from services.db import accounts, capture, runs, subjects
     from services.db.enums import TrialKind, TrialStatus, UploadKind
     from services.db.session import session_scope
     from services.storage import LocalArtifactStore, upload_key
 
     store = LocalArtifactStore.from_settings(settings)
-    cams = _cameras()
+    cams = fixed_pair()
     calibration = cameras_to_dict(cams)
     static = synthesize_trial("static", SEED, rate_hz=RATE_HZ)
     dynamic = synthesize_trial(config.motion, SEED, rate_hz=RATE_HZ, duration_s=config.duration_s)
     n_dynamic = max(config.batch_trials, config.overhead_trials - 1, 1)
     files = {
-        kind: [_keypoint_npz(trial, cam, tmp / f"{kind}_{cam.name}.npz") for cam in cams]
+        kind: [
+            write_keypoint_upload(
+                trial.keypoints_clean, cam, tmp / f"{kind}_{cam.name}.npz", "synthetic"
+            )
+            for cam in cams
+        ]
         for kind, trial in (("static", static), ("dynamic", dynamic))
     }
     with session_scope(url) as db:

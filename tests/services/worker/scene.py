@@ -1,8 +1,7 @@
 """Synthetic capture sessions put straight into the data layer and the artifact store.
 
-Two cameras see `pipeline.synthetic` keypoints (projected, in the body-25 layout); each trial
-starts with a quick right-arm raise so the cameras can be synchronized (a still or periodic
-motion alone cannot), as a real recording would.
+Two cameras see `pipeline.synthetic` keypoints, as `pipeline.synthetic_views` projects them
+(body-25 layout, with a right-arm raise at the start to synchronize on).
 """
 
 from __future__ import annotations
@@ -13,15 +12,10 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-import numpy as np
-
 from pipeline.camera import Camera, cameras_to_dict
 from pipeline.enhancer import DEFAULT_ENHANCER
-from pipeline.markers import KEYPOINTS
-from pipeline.pose.keypoint_files import write_keypoints_npz
-from pipeline.pose.layouts import BODY_25
-from pipeline.pose.result import PoseResult
 from pipeline.synthetic import SyntheticTrial, synthesize_trial
+from pipeline.synthetic_views import fixed_pair, write_keypoint_upload
 from services.db import accounts, capture, runs, subjects
 from services.db.enums import StepName, TrialKind, TrialStatus, UploadKind
 from services.db.models import Trial
@@ -33,23 +27,7 @@ RATE_HZ = 60.0
 SETTINGS = {"enhancer": DEFAULT_ENHANCER, "filter_cutoff_hz": 12.0, "cameras": ["cam0", "cam1"]}
 
 
-def _look_at(centre: np.ndarray, target: np.ndarray) -> np.ndarray:
-    z = target - centre
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z])
-
-
-def cameras() -> list[Camera]:
-    out = []
-    for name, azimuth_deg in (("cam0", 45.0), ("cam1", -45.0)):
-        a = np.deg2rad(azimuth_deg)
-        centre = np.array([4.0 * np.cos(a), 1.2, 4.0 * np.sin(a)])
-        R = _look_at(centre, np.array([0.0, 0.8, 0.0]))
-        K = np.array([[900.0, 0.0, 640.0], [0.0, 900.0, 360.0], [0.0, 0.0, 1.0]])
-        out.append(Camera(name, K, np.zeros(5), (1280, 720), R, -R @ centre))
-    return out
+cameras = fixed_pair
 
 
 @cache
@@ -60,21 +38,7 @@ def trial(motion: str, duration_s: float | None = None) -> SyntheticTrial:
 def keypoint_npz(motion: str, duration_s: float | None, camera: Camera, path: Path) -> Path:
     """One camera's 2D keypoints of the motion, as an upload would carry them."""
     kp = trial(motion, duration_s).keypoints_clean
-    pos = kp.positions.copy()
-    t = np.arange(kp.n_frames) / RATE_HZ
-    raise_m = 0.35 * np.exp(-(((t - 0.3) / 0.08) ** 2))  # the sync gesture
-    pos[:, KEYPOINTS.index("RWrist"), 1] += raise_m
-    pos[:, KEYPOINTS.index("RElbow"), 1] += 0.5 * raise_m
-    uv = camera.project(pos.reshape(-1, 3)).reshape(kp.n_frames, len(KEYPOINTS), 2)
-    body25 = np.full((kp.n_frames, BODY_25.n_keypoints, 3), np.nan)
-    body25[..., 2] = 0.0
-    for j, name in enumerate(KEYPOINTS):
-        if name in BODY_25.names:
-            i = BODY_25.names.index(name)
-            body25[:, i, :2] = uv[:, j]
-            body25[:, i, 2] = 0.9
-    write_keypoints_npz(path, PoseResult(body25, BODY_25, f"synthetic {motion}", RATE_HZ))
-    return path
+    return write_keypoint_upload(kp, camera, path, f"synthetic {motion}")
 
 
 @dataclass(frozen=True)
