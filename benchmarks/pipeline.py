@@ -21,8 +21,7 @@ from pipeline.io.trc import read_trc
 from pipeline.metrics import kinematic_error
 from pipeline.process import ProcessConfig, process_session
 from pipeline.session import load_session
-from pipeline.synthetic_session import SessionConfig, write_session
-from pipeline.trajectories import Coordinates
+from pipeline.synthetic_session import SessionConfig, truth_kinematics, write_session
 
 BENCH_SEED = 2_000_000
 
@@ -46,16 +45,16 @@ class PipelineBenchConfig:
         )
 
 
-def _truth_on(trial_truth: Path, first_frame: int, n_frames: int) -> tuple[np.ndarray, Any]:
+def _truth_on(trial_truth: Path, first_frame: int, n_frames: int) -> np.ndarray:
     kp = read_trc(trial_truth / "keypoints.trc")
-    return kp.positions[first_frame : first_frame + n_frames], kp
+    return kp.positions[first_frame : first_frame + n_frames]
 
 
 def _trial_metrics(root: Path, out: Path, name: str, report: dict[str, Any]) -> dict[str, Any]:
     tri = report["steps"]["triangulation"]
     first = tri["first_frame"]["cam0"]  # cam0 frame i shows truth frame i
     est = read_trc(out / name / "keypoints.trc")
-    truth_pos, truth_kp = _truth_on(root / "truth" / name, first, est.n_frames)
+    truth_pos = _truth_on(root / "truth" / name, first, est.n_frames)
     err = np.linalg.norm(est.positions - truth_pos, axis=2)
     offsets = json.loads((root / "truth" / name / "offsets.json").read_text())["offsets_frames"]
     result: dict[str, Any] = {
@@ -70,9 +69,8 @@ def _trial_metrics(root: Path, out: Path, name: str, report: dict[str, Any]) -> 
         "keypoints_3d_rmse_mm": float(1000 * np.sqrt(np.nanmean(err**2))),
     }
     if report["kind"] == "dynamic":
-        truth = read_mot(root / "truth" / name / "truth.mot")
-        shifted = Coordinates(truth.names, truth.values, truth.times - first / truth_kp.rate_hz)
-        result["kinematics"] = kinematic_error(shifted, read_mot(out / name / "kinematics.mot"))
+        truth = truth_kinematics(root / "truth" / name, first)
+        result["kinematics"] = kinematic_error(truth, read_mot(out / name / "kinematics.mot"))
     return result
 
 

@@ -48,10 +48,13 @@ from typing import Any, Final
 
 from pipeline.camera import save_cameras
 from pipeline.errors import PipelineError
+from pipeline.io.mot import read_mot
+from pipeline.io.trc import read_trc
 from pipeline.motions import MOTIONS
 from pipeline.render import RENDERER_VERSION, RenderConfig, render_rig
 from pipeline.rig import RIG_VERSION, RigSpec, trial_offsets, virtual_rig
 from pipeline.synthetic import GENERATOR_VERSION, make_subject, synthesize_trial, write_trial
+from pipeline.trajectories import Coordinates
 
 SESSION_FORMAT: Final[str] = "markerflow-session"
 SESSION_VERSION: Final[int] = 1
@@ -178,6 +181,15 @@ def _write_trial(
         "videos": {name: v.path.relative_to(root).as_posix() for name, v in videos.items()},
     }
     return entry, trial_rig.offsets_frames
+
+
+def truth_kinematics(truth_dir: Path, first_frame: int) -> Coordinates:
+    """A trial's true joint angles (``truth_dir/truth.mot``) on the time axis of an output
+    whose frame 0 is camera 0's frame ``first_frame`` (the report's ``first_frame["cam0"]``):
+    camera 0's frame ``i`` shows truth frame ``i``."""
+    rate_hz = read_trc(truth_dir / "keypoints.trc").rate_hz
+    truth = read_mot(truth_dir / "truth.mot")
+    return Coordinates(truth.names, truth.values, truth.times - first_frame / rate_hz)
 
 
 def _write_json(path: Path, doc: Mapping[str, Any]) -> None:

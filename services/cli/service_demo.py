@@ -90,32 +90,14 @@ def _demo_token(database_url: str) -> str:
         return accounts.create_token(db, user, name=f"demo-{uuid.uuid4().hex[:6]}").plaintext
 
 
-def _first_frame(report: dict[str, Any], camera: str = "cam0") -> int:
-    def walk(node: Any) -> int | None:
-        if isinstance(node, dict):
-            ff = node.get("first_frame")
-            if isinstance(ff, dict) and camera in ff:
-                return int(ff[camera])
-            for value in node.values():
-                found = walk(value)
-                if found is not None:
-                    return found
-        return None
-
-    return walk(report.get("steps", {})) or 0
-
-
 def _errors(truth_dir: Path, report_path: Path, mot_path: Path) -> dict[str, float]:
     from pipeline.io.mot import read_mot
-    from pipeline.io.trc import read_trc
     from pipeline.metrics import kinematic_error
-    from pipeline.trajectories import Coordinates
+    from pipeline.synthetic_session import truth_kinematics
 
-    first = _first_frame(json.loads(report_path.read_text()))
-    rate_hz = read_trc(truth_dir / "keypoints.trc").rate_hz
-    truth = read_mot(truth_dir / "truth.mot")
-    shifted = Coordinates(truth.names, truth.values, truth.times - first / rate_hz)
-    return kinematic_error(shifted, read_mot(mot_path)).summary()
+    report = json.loads(report_path.read_text())
+    first = report["steps"]["triangulation"]["first_frame"]["cam0"]
+    return kinematic_error(truth_kinematics(truth_dir, first), read_mot(mot_path)).summary()
 
 
 def _run_flow(base_url: str, token: str, data_dir: Path) -> Path:

@@ -28,10 +28,8 @@ import pytest
 import redis
 
 from pipeline.io.mot import read_mot
-from pipeline.io.trc import read_trc
 from pipeline.metrics import kinematic_error
-from pipeline.synthetic_session import SessionConfig, write_session
-from pipeline.trajectories import Coordinates
+from pipeline.synthetic_session import SessionConfig, truth_kinematics, write_session
 from services.client import Client
 from services.db import accounts
 from services.db.migrate import upgrade_head
@@ -248,32 +246,16 @@ def upload_session(api: Client, root: Path) -> tuple[int, dict[str, int]]:
 
 
 def find_first_frame(report: dict[str, Any], camera: str = "cam0") -> int:
-    """triangulation's `first_frame[camera]`, wherever the report's steps keep it."""
-
-    def walk(node: Any) -> int | None:
-        if isinstance(node, dict):
-            ff = node.get("first_frame")
-            if isinstance(ff, dict) and camera in ff:
-                return int(ff[camera])
-            for value in node.values():
-                found = walk(value)
-                if found is not None:
-                    return found
-        return None
-
-    found = walk(report.get("steps", {}))
+    """triangulation's `first_frame[camera]`."""
+    found = report.get("steps", {}).get("triangulation", {}).get("first_frame", {}).get(camera)
     assert found is not None, f"no first_frame in report steps {list(report.get('steps', {}))}"
-    return found
+    return int(found)
 
 
 def joint_angle_error(truth_dir: Path, report: dict[str, Any], mot: Path) -> dict[str, float]:
-    """kinematic_error of `mot` vs truth.mot, aligned on the report's first frame (cam0's
-    frame i shows truth frame i), as benchmarks/pipeline.py does."""
-    first = find_first_frame(report)
-    rate_hz = read_trc(truth_dir / "keypoints.trc").rate_hz
-    truth = read_mot(truth_dir / "truth.mot")
-    shifted = Coordinates(truth.names, truth.values, truth.times - first / rate_hz)
-    return kinematic_error(shifted, read_mot(mot)).summary()
+    """kinematic_error of `mot` vs truth.mot, aligned on the report's first frame."""
+    truth = truth_kinematics(truth_dir, find_first_frame(report))
+    return kinematic_error(truth, read_mot(mot)).summary()
 
 
 ZIP_MEMBERS = (

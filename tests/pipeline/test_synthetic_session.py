@@ -8,11 +8,13 @@ import typer
 from typer.testing import CliRunner
 
 from pipeline.camera import cameras_to_dict, load_cameras
+from pipeline.io.mot import read_mot
 from pipeline.rig import virtual_rig
 from pipeline.synthetic import make_subject
 from pipeline.synthetic_session import (
     SessionConfig,
     SessionFormatError,
+    truth_kinematics,
     validate_session,
     write_session,
 )
@@ -67,6 +69,18 @@ def test_calibration_is_the_seeds_rig(session) -> None:
     root, result, _ = session
     loaded = load_cameras(root / "calibration.json")
     assert cameras_to_dict(loaded) == cameras_to_dict(virtual_rig(4, resolution=SIZE).cameras)
+
+
+def test_truth_kinematics_start_at_camera_0s_first_frame(session) -> None:
+    root, _, _ = session
+    truth_dir = root / "truth" / "walk"
+    raw = read_mot(truth_dir / "truth.mot")
+    shifted = truth_kinematics(truth_dir, 6)
+    assert shifted.names == raw.names
+    np.testing.assert_array_equal(shifted.values, raw.values)
+    # Output frame 0 is camera 0's frame 6, which shows truth frame 6 (60 fps): 0.1 s earlier.
+    np.testing.assert_allclose(shifted.times, raw.times - 0.1)
+    assert truth_kinematics(truth_dir, 0).times[0] == raw.times[0]
 
 
 def test_truth_offsets_and_one_subject(session) -> None:
