@@ -25,9 +25,7 @@ import math
 import os
 import secrets
 import shutil
-import signal
 import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -38,11 +36,13 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import aiohttp
 import httpx
 import numpy as np
+
+from services.processes import LoggedProcess
 
 MB = 1_000_000
 GIB = 1024**3
@@ -209,44 +209,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-class _Proc:
-    """A subprocess in its own process group, logging to a file; stopped with SIGTERM, then
-    SIGKILL to the whole group."""
-
-    def __init__(self, cmd: list[str], env: dict[str, str], log_path: Path) -> None:
-        self.log_path = log_path
-        self._log: IO[bytes] = open(log_path, "ab")  # noqa: SIM115 (closed in stop)
-        self.proc = subprocess.Popen(
-            cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
-        )
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def tail(self, n: int = 3000) -> str:
-        return self.log_path.read_text(errors="replace")[-n:]
-
-    def check_alive(self, what: str) -> None:
-        if self.proc.poll() is not None:
-            raise RuntimeError(f"{what} exited ({self.proc.returncode}):\n{self.tail()}")
-
-    def stop(self, grace_s: float = 20.0) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=grace_s)
-            except subprocess.TimeoutExpired:
-                pass
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        self.proc.wait(timeout=10)
-        self._log.close()
-
-
-def _wait(check: Callable[[], bool], timeout_s: float, what: str, proc: _Proc) -> None:
+def _wait(check: Callable[[], bool], timeout_s: float, what: str, proc: LoggedProcess) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         proc.check_alive(what)
@@ -256,18 +219,18 @@ def _wait(check: Callable[[], bool], timeout_s: float, what: str, proc: _Proc) -
     raise RuntimeError(f"{what} not ready after {timeout_s} s:\n{proc.tail()}")
 
 
-def _start_worker(settings: Any, env: dict[str, str], tmp: Path, concurrency: int) -> _Proc:
+def _start_worker(settings: Any, env: dict[str, str], tmp: Path, concurrency: int) -> LoggedProcess:
     from services.worker.embedded import worker_command
 
     log = tmp / f"worker{concurrency}.log"
     cmd = worker_command(concurrency=concurrency, loglevel="INFO", pidfile=None)
     cmd[cmd.index("--hostname") + 1] = f"bench{concurrency}-{uuid.uuid4().hex[:6]}@%h"
-    proc = _Proc(cmd, env, log)
+    proc = LoggedProcess(cmd, env, log)
     _wait(lambda: READY_MARK in log.read_text(errors="replace"), 120, "the worker", proc)
     return proc
 
 
-def _start_api(env: dict[str, str], tmp: Path, processes: int = 1) -> tuple[_Proc, str]:
+def _start_api(env: dict[str, str], tmp: Path, processes: int = 1) -> tuple[LoggedProcess, str]:
     port = _free_port()
     cmd = [sys.executable, "-m", "uvicorn", "--factory"]
     cmd += ["services.api.production:create_production_app", "--host", "127.0.0.1"]
@@ -277,7 +240,7 @@ def _start_api(env: dict[str, str], tmp: Path, processes: int = 1) -> tuple[_Pro
     # Longer than any gap in the load, so no idle keep-alive connection is closed under a
     # client that is about to reuse it (uvicorn's default is 5 s).
     cmd += ["--timeout-keep-alive", "120"]
-    proc = _Proc(cmd, env, tmp / f"api{processes}.log")
+    proc = LoggedProcess(cmd, env, tmp / f"api{processes}.log")
     base = f"http://127.0.0.1:{port}"
 
     def healthy() -> bool:
@@ -534,7 +497,7 @@ def _post_process(client: httpx.Client, trial_id: int) -> tuple[int, float]:
 
 
 def _wait_runs(
-    client: httpx.Client, run_ids: list[int], timeout_s: float, worker: _Proc
+    client: httpx.Client, run_ids: list[int], timeout_s: float, worker: LoggedProcess
 ) -> dict[int, dict]:
     deadline = time.monotonic() + timeout_s
     done: dict[int, dict] = {}
@@ -557,7 +520,7 @@ def _wait_runs(
 
 
 def measure_overhead(
-    client: httpx.Client, trial_ids: list[int], worker: _Proc, config: ServiceBenchConfig
+    client: httpx.Client, trial_ids: list[int], worker: LoggedProcess, config: ServiceBenchConfig
 ) -> dict[str, Any]:
     """One trial at a time, so each measures the queue alone, not waiting behind another."""
     detail = []
@@ -586,7 +549,7 @@ def measure_overhead(
 
 
 def measure_batch(
-    client: httpx.Client, trial_ids: list[int], worker: _Proc, config: ServiceBenchConfig
+    client: httpx.Client, trial_ids: list[int], worker: LoggedProcess, config: ServiceBenchConfig
 ) -> dict[str, float]:
     t0 = time.time()
     run_ids = [_post_process(client, t)[0] for t in trial_ids]
@@ -616,7 +579,7 @@ def run(config: ServiceBenchConfig, progress: Progress | None = None) -> dict[st
         tmp.mkdir(parents=True, exist_ok=True)
     else:
         tmp = Path(tempfile.mkdtemp(prefix="markerflow-bench-service-"))
-    procs: list[_Proc] = []
+    procs: list[LoggedProcess] = []
     try:
         data_dir = tmp / "data"
         url = config.database_url or f"sqlite:///{data_dir / 'markerflow.db'}"

@@ -12,7 +12,6 @@ import json
 import os
 import signal
 import socket
-import subprocess
 import sys
 import time
 import uuid
@@ -20,7 +19,7 @@ import zipfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import httpx
 import numpy as np
@@ -34,6 +33,7 @@ from services.client import Client
 from services.db import accounts
 from services.db.migrate import upgrade_head
 from services.db.session import session_scope
+from services.processes import LoggedProcess
 from services.settings import Settings
 from services.worker.embedded import worker_command, worker_env
 from tests.scratch_db import scratch_database
@@ -71,46 +71,13 @@ def wait_for(check: Callable[[], bool], timeout_s: float, what: str, log: Path |
     pytest.fail(f"timed out after {timeout_s} s waiting for {what}\n{tail}")
 
 
-class Proc:
-    """A subprocess in its own process group, logging to a file; stop() ends the group."""
-
-    def __init__(self, cmd: list[str], env: dict[str, str], log_path: Path) -> None:
-        self.log_path = log_path
-        self._log: IO[bytes] = open(log_path, "ab")  # noqa: SIM115 (closed in stop)
-        self.proc = subprocess.Popen(
-            cmd,
-            env=env,
-            cwd=ROOT,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def stop(self, sig: signal.Signals = signal.SIGINT, grace_s: float = 30.0) -> None:
-        if self.alive():
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout=grace_s)
-            except subprocess.TimeoutExpired:
-                pass
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        self.proc.wait(timeout=10)
-        self._log.close()
-
-
 @dataclass
 class E2EStack:
     base_url: str
     database_url: str
     settings: Settings
     tmp: Path
-    procs: list[Proc]
+    procs: list[LoggedProcess]
 
     def user(self, *, admin: bool = False) -> tuple[int, str]:
         """A new user and its token, made in the data layer (as `markerflow users create`)."""
@@ -151,12 +118,13 @@ def pg_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[E2EStack]:
         upgrade_head(url)
         env = worker_env(settings, EXTRA_ENV)
         port = free_port()
-        worker = Proc(
+        worker = LoggedProcess(
             worker_command(concurrency=2, pidfile=settings.data_dir / "worker.pid"),
             env,
             tmp / "worker.log",
+            cwd=ROOT,
         )
-        api = Proc(
+        api = LoggedProcess(
             [
                 sys.executable,
                 "-m",
@@ -170,6 +138,7 @@ def pg_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[E2EStack]:
             ],
             env,
             tmp / "api.log",
+            cwd=ROOT,
         )
         stack = E2EStack(f"http://127.0.0.1:{port}", url, settings, tmp, [worker, api])
         try:
@@ -182,8 +151,8 @@ def pg_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[E2EStack]:
             )
             yield stack
         finally:
-            api.stop()
-            worker.stop(signal.SIGTERM)
+            api.stop(signal.SIGINT, grace_s=30.0)
+            worker.stop(signal.SIGTERM, grace_s=30.0)
             redis.Redis.from_url(REDIS_URL).flushdb()
 
 
@@ -202,7 +171,9 @@ def embedded_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[E2EStac
     for var in ("MARKERFLOW_REDIS_URL", "MARKERFLOW_DATABASE_URL", "MARKERFLOW_ARTIFACTS_DIR"):
         env.pop(var, None)
     port = free_port()
-    serve = Proc([*markerflow_cmd(), "serve", "--port", str(port)], env, tmp / "serve.log")
+    serve = LoggedProcess(
+        [*markerflow_cmd(), "serve", "--port", str(port)], env, tmp / "serve.log", cwd=ROOT
+    )
     settings = Settings(data_dir=data, environment="test", secret_key=SECRET)
     stack = E2EStack(f"http://127.0.0.1:{port}", settings.database_url, settings, tmp, [serve])
     try:
