@@ -142,18 +142,16 @@ def list_trial_runs(
     created_after: Annotated[datetime | None, Query(description="timezone-aware")] = None,
     created_before: Annotated[datetime | None, Query(description="timezone-aware")] = None,
 ) -> Page[RunPublic]:
-    page = runs.list_runs(
+    """The trial's runs, newest first (GET /runs?trial_id=..., after the ownership check)."""
+    return list_runs(
+        user,
         db,
-        owner_id=user.id,
+        paging,
         trial_id=trial.id,
-        status=status_,
+        status_=status_,
         created_after=created_after,
         created_before=created_before,
-        offset=paging.offset,
-        limit=paging.limit,
     )
-    data = [RunPublic.model_validate(run) for run in with_steps(db, page.data)]
-    return Page(data=data, count=page.count)
 
 
 @router.post("/runs/{run_id}/retry", response_model=RunQueued, status_code=status.HTTP_202_ACCEPTED)
