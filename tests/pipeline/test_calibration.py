@@ -5,38 +5,25 @@ import pytest
 from pipeline.calibration import board_points_m, calibrate_extrinsics, calibrate_intrinsics
 from pipeline.errors import InputShapeError
 from pipeline.geometry_errors import CalibrationError
-from tests.pipeline.scenes import DIST_TRUE, FLOOR, K_TRUE, WALL, WALL_SIDEWAYS, H, W, make_camera
-
-BOARD = (11, 8)
-SQUARE_M = 0.06
+from tests.pipeline.scenes import (
+    BOARD,
+    DIST_TRUE,
+    FLOOR,
+    K_TRUE,
+    SQUARE_M,
+    WALL,
+    WALL_SIDEWAYS,
+    H,
+    W,
+    board_rays,
+    make_camera,
+    render_board,
+)
 
 
 @pytest.fixture(scope="module")
 def rays() -> tuple[np.ndarray, np.ndarray]:
-    """Undistorted normalized rays of a 2x2 supersampled pixel grid of the true camera."""
-    off = np.array([-0.25, 0.25])
-    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
-    su, sv = np.meshgrid(off, off)
-    pts = np.stack([u[..., None] + su.ravel(), v[..., None] + sv.ravel()], axis=-1)
-    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 50, 1e-10)
-    n = cv2.undistortPoints(pts.reshape(-1, 1, 2), K_TRUE, DIST_TRUE, criteria=crit)
-    n = n.reshape(H, W, 4, 2).astype(np.float32)
-    return n[..., 0], n[..., 1]
-
-
-def render_board(rays: tuple[np.ndarray, np.ndarray], R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Ray-trace the board (pose board -> camera ``R``, ``t``) with a white border."""
-    nx, ny = rays
-    s = (R[:, 2] @ t) / (R[0, 2] * nx + R[1, 2] * ny + R[2, 2])
-    x = (s * (R[0, 0] * nx + R[1, 0] * ny + R[2, 0]) - R[:, 0] @ t) / SQUARE_M
-    y = (s * (R[0, 1] * nx + R[1, 1] * ny + R[2, 1]) - R[:, 1] @ t) / SQUARE_M
-    cols, rows = BOARD
-    front = s > 0
-    squares = front & (x >= -1) & (x < cols) & (y >= -1) & (y < rows)
-    border = front & (x >= -2) & (x < cols + 1) & (y >= -2) & (y < rows + 1)
-    black = squares & ((np.floor(x) + np.floor(y)) % 2 == 1)
-    value = np.where(black, 20.0, np.where(border, 250.0, 110.0))
-    return value.mean(axis=-1).astype(np.uint8)
+    return board_rays()
 
 
 def rotation_deg(a: np.ndarray, b: np.ndarray) -> float:
