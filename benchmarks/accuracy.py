@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
-from pipeline.kinematics import run_ik, scale_model
 from pipeline.metrics import kinematic_error
-from pipeline.motions import MOTIONS
-from pipeline.synthetic import SyntheticTrial, synthesize_trial
+from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.synthetic.motions import MOTIONS
+from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories
 
 #: Seeds from here on belong to benchmarks; enhancer training must never use them.

@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from models.pose_cards import get_pose_model
 from pipeline.camera import Camera, load_cameras
 from pipeline.pose.blazepose import BlazePoseConfig, BlazePoseEstimator, postprocess_landmarks
 from pipeline.pose.blazepose_roi import preprocess_rois
+from pipeline.pose.cards import get_pose_model
 from pipeline.pose.layouts import to_markerflow
-from pipeline.pose.sessions import run_batched
+from pipeline.pose.onnx_sessions import run_batched
 from pipeline.pose.tracking import TrackState
 from pipeline.triangulation import triangulate
 from pipeline.video import read_frames

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from models.pose_cards import PoseModelCard
 from models.registry import assets_root
 from pipeline.pose.blazepose import BlazePoseConfig, BlazePoseEstimator
 from pipeline.pose.blazepose_roi import frame_rois, preprocess_rois
+from pipeline.pose.cards import PoseModelCard
 from pipeline.pose.tracking import TrackState
 from pipeline.video import read_frames
 

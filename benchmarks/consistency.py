@@ -24,7 +24,7 @@ import numpy as np
 from pipeline.io.mot import read_mot
 from pipeline.process import ProcessConfig, process_session
 from pipeline.session import Session, load_session
-from pipeline.sync import SyncConfig
+from pipeline.sync.velocity import SyncConfig
 
 #: Pelvis tilt/list, hip flexion/adduction/rotation, knee and ankle angle, both sides.
 DOFS: tuple[str, ...] = (

@@ -28,10 +28,10 @@ from benchmarks.accuracy import BENCH_SEED, AccuracyConfig
 from models.registry import load_registry
 from pipeline.enhancer import EnhancerConfig, enhance, load_enhancer
 from pipeline.errors import PipelineError
-from pipeline.kinematics import run_ik, scale_model
 from pipeline.metrics import kinematic_error
-from pipeline.motions import MOTIONS
-from pipeline.synthetic import Subject, SyntheticTrial, synthesize_trial
+from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.synthetic.motions import MOTIONS
+from pipeline.synthetic.trials import Subject, SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories
 
 REFERENCE = "opencap-v0.3"

@@ -21,7 +21,7 @@ import httpx
 
 from services.client import Client
 from services.db import accounts
-from services.db.session import session_scope
+from services.db.engine import session_scope
 from services.processes import LoggedProcess
 from services.settings import Settings
 

@@ -34,10 +34,10 @@ from sqlalchemy import func, select
 
 from benchmarks.fault_stack import PrivateRedis, ServeStack, wait_for
 from benchmarks.hostile_inputs import Ids, cases, request_args
-from pipeline.synthetic_session import SessionConfig, write_session
+from pipeline.synthetic.sessions import SessionConfig, write_session
 from services.client import Client
-from services.db.models import Artifact, Run
-from services.db.session import session_scope
+from services.db.engine import session_scope
+from services.db.tables import Artifact, Run
 
 RUN_TIMEOUT_S = 240.0
 CAMERAS = ("cam0", "cam1")

@@ -32,7 +32,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.kinematics import IKConfig, IKResult, run_ik, scale_model
 from pipeline.markers import (
     ANATOMICAL_MARKERS,
     KEYPOINTS,
@@ -40,7 +39,8 @@ from pipeline.markers import (
     ROTATIONAL_DOFS,
     TRANSLATIONAL_DOFS,
 )
-from pipeline.opensim_setup import (
+from pipeline.opensim.kinematics import IKConfig, IKResult, run_ik, scale_model
+from pipeline.opensim.setup import (
     add_markers,
     load_model,
     marker_positions,

@@ -21,7 +21,7 @@ from pipeline.io.trc import read_trc
 from pipeline.metrics import kinematic_error
 from pipeline.process import ProcessConfig, process_session
 from pipeline.session import load_session
-from pipeline.synthetic_session import SessionConfig, truth_kinematics, write_session
+from pipeline.synthetic.sessions import SessionConfig, truth_kinematics, write_session
 
 BENCH_SEED = 2_000_000
 

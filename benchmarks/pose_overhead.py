@@ -23,17 +23,17 @@ from typing import Any, Literal
 
 import numpy as np
 
-from models.pose_cards import (
+from pipeline.errors import PoseModelError
+from pipeline.pose.cards import (
     IMAGENET_MEAN,
     IMAGENET_STD,
     PoseModelCard,
     add_pose_model,
     get_pose_model,
 )
-from pipeline.pose import synthetic
-from pipeline.pose.errors import PoseModelError
 from pipeline.pose.layouts import get_layout
 from pipeline.pose.topdown import PoseConfig, TopDownPoseEstimator, preprocess_pose
+from pipeline.synthetic import pose_scenes as synthetic
 
 
 def synthetic_frames(

@@ -25,8 +25,8 @@ from benchmarks import service
 
 
 def main() -> None:
+    from services.db.engine import dispose_engines
     from services.db.migrate import upgrade_head
-    from services.db.session import dispose_engines
     from services.settings import Settings
     from services.worker.embedded import worker_env
 

@@ -110,11 +110,11 @@ def _seed(url: str, settings: Any, config: ServiceBenchConfig, tmp: Path) -> See
     process; `seed_sessions` more sessions with trials and queued runs; a trial to upload to."""
     from pipeline.camera import cameras_to_dict
     from pipeline.enhancer import DEFAULT_ENHANCER
-    from pipeline.synthetic import synthesize_trial
-    from pipeline.synthetic_views import fixed_pair, write_keypoint_upload
+    from pipeline.synthetic.trials import synthesize_trial
+    from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
     from services.db import accounts, capture, runs, subjects
+    from services.db.engine import session_scope
     from services.db.enums import TrialKind, TrialStatus, UploadKind
-    from services.db.session import session_scope
     from services.storage import LocalArtifactStore, upload_key
 
     store = LocalArtifactStore.from_settings(settings)
@@ -567,8 +567,8 @@ def measure_batch(
 
 
 def run(config: ServiceBenchConfig, progress: Progress | None = None) -> dict[str, Any]:
+    from services.db.engine import dispose_engines
     from services.db.migrate import upgrade_head
-    from services.db.session import dispose_engines
     from services.settings import Settings
     from services.worker.embedded import worker_env
 

@@ -37,9 +37,9 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import StaticTrialError
-from pipeline.ik_chunks import run_ik_chunked
 from pipeline.io.trc import read_trc
-from pipeline.kinematics import scale_model
+from pipeline.opensim.ik_chunks import run_ik_chunked
+from pipeline.opensim.kinematics import scale_model
 from pipeline.process import (
     ProcessConfig,
     enhanced_frames_only,
@@ -50,7 +50,7 @@ from pipeline.process import (
     trial_dir,
 )
 from pipeline.session import Session, load_session
-from pipeline.sync import SyncConfig
+from pipeline.sync.velocity import SyncConfig
 
 Progress = Callable[[str], None]
 
@@ -97,8 +97,8 @@ def demo_session(
 def synthetic_session(out: Path, seed: int = 3) -> Path:
     """A static and a 3 s walking trial, 2D keypoints of two virtual cameras, no noise."""
     from pipeline.camera import cameras_to_dict
-    from pipeline.synthetic import synthesize_trial
-    from pipeline.synthetic_views import fixed_pair, write_keypoint_upload
+    from pipeline.synthetic.trials import synthesize_trial
+    from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
 
     cams = fixed_pair()
     trials, subject = [], None

@@ -8,9 +8,9 @@ from logging.config import fileConfig
 from alembic import context
 from sqlalchemy import Connection, text
 
-from services.db import models  # noqa: F401  (registers every table on Base.metadata)
+from services.db import tables  # noqa: F401  (registers every table on Base.metadata)
 from services.db.base import Base
-from services.db.session import make_engine
+from services.db.engine import make_engine
 from services.settings import get_settings
 
 # Any constant works; it only has to be the same for every process running migrations.

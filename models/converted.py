@@ -2,7 +2,7 @@
 
 MediaPipe ships BlazePose as TFLite; fetch installs the checked ``.tflite`` files under
 ``assets_root()/<name>/<version>/``, converts them (:mod:`models.tflite_onnx`) and registers
-the ONNX as a pose or person-detector card (:mod:`models.pose_cards`), recording the
+the ONNX as a pose or person-detector card (:mod:`pipeline.pose.cards`), recording the
 license, the attribution, the source file's sha256 and the converter's version.
 """
 
@@ -14,7 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
-from models.pose_cards import (
+from models.registry import ModelEntry, assets_root
+from models.tflite_onnx import CONVERTER_VERSION, TfliteConversionError, convert_tflite
+from pipeline.pose.blazepose_decoding import SMALL_TOE_RULE
+from pipeline.pose.cards import (
     CARD_FILE,
     DETECTOR_KIND,
     POSE_KIND,
@@ -24,11 +27,8 @@ from models.pose_cards import (
     list_detector_models,
     list_pose_models,
 )
-from models.registry import ModelEntry, assets_root
-from models.tflite_onnx import CONVERTER_VERSION, TfliteConversionError, convert_tflite
-from pipeline.pose.blazepose_decoding import SMALL_TOE_RULE
 from pipeline.pose.layouts import BLAZEPOSE_33
-from pipeline.pose.sessions import inspect_session
+from pipeline.pose.onnx_sessions import inspect_session
 
 AnyCard = PoseModelCard | DetectorCard
 

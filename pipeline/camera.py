@@ -18,8 +18,6 @@ markerflow calibration JSON (``save_cameras`` / ``load_cameras``)::
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -28,8 +26,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from pipeline.errors import InputShapeError
-from pipeline.geometry_errors import CalibrationError
+from pipeline.errors import CalibrationError, InputShapeError
+from pipeline.io.atomic import write_text_atomic
 
 FORMAT_NAME = "markerflow-calibration"
 FORMAT_VERSION = 1
@@ -218,14 +216,7 @@ def save_cameras(path: str | Path, cameras: Sequence[Camera]) -> None:
     """Write markerflow calibration JSON; written to a temporary name, then renamed into place."""
     path = Path(path)
     text = json.dumps(cameras_to_dict(unique_cameras(list(cameras), str(path))), indent=2)
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    write_text_atomic(path, text)
 
 
 def load_cameras(path: str | Path) -> list[Camera]:

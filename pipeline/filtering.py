@@ -21,9 +21,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-from pipeline.errors import InputShapeError
+from pipeline.errors import FilteringError, InputShapeError
 from pipeline.gaps import GapMethod, fill_short_gaps, find_runs
-from pipeline.geometry_errors import FilteringError
 
 
 @dataclass(frozen=True)

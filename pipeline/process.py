@@ -23,21 +23,22 @@ import numpy as np
 from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
 from pipeline.errors import PipelineError, ScalingError
 from pipeline.filtering import FilterConfig, filter_trajectories
-from pipeline.ik_chunks import run_ik_chunked
+from pipeline.io.atomic import atomic_path, write_json_atomic
 from pipeline.io.trc import read_trc, write_trc
-from pipeline.kinematics import scale_model
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS
+from pipeline.opensim.ik_chunks import run_ik_chunked
+from pipeline.opensim.kinematics import scale_model
+from pipeline.opensim.scaling_source import scaling_sources
 from pipeline.parallel import default_workers, process_pool, warm_up
 from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json, write_keypoints_npz
 from pipeline.pose.keypoint_zip import read_openpose_zip
 from pipeline.pose.layouts import get_layout, to_markerflow
 from pipeline.pose.result import PoseResult
-from pipeline.scaling_source import scaling_sources
 from pipeline.session import Session, TrialSpec
 from pipeline.subject_height import session_height
 from pipeline.subject_selection import apply_selection, select_across_cameras
-from pipeline.sync import SyncConfig, trim_to_common_span
-from pipeline.sync_calibrated import sync_report, synchronize_calibrated
+from pipeline.sync.calibrated import sync_report, synchronize_calibrated
+from pipeline.sync.velocity import SyncConfig, trim_to_common_span
 from pipeline.trajectories import MarkerTrajectories
 from pipeline.video import check_matches_calibration, probe_video, read_frames
 from pipeline.view_agreement import ViewAgreementConfig, triangulate_trial
@@ -70,7 +71,7 @@ class ProcessConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
     sync: SyncConfig = field(default_factory=SyncConfig)
     views: ViewAgreementConfig = field(default_factory=ViewAgreementConfig)
-    #: Processes for IK (a trial cut into chunks, pipeline.ik_chunks) and for the dynamic
+    #: Processes for IK (a trial cut into chunks, pipeline.opensim.ik_chunks) and for the dynamic
     #: trials of a session; one per core by default, one thread each.
     ik_workers: int = field(default_factory=default_workers)
 
@@ -98,7 +99,7 @@ def _estimator(config: ProcessConfig):  # -> PoseEstimator
         from pipeline.pose.stub import StubDetector
 
         return StubDetector()
-    from models.pose_cards import get_pose_model
+    from pipeline.pose.cards import get_pose_model
     from pipeline.pose.topdown import TopDownPoseEstimator
 
     return TopDownPoseEstimator(get_pose_model(None if config.pose == "auto" else config.pose))
@@ -161,10 +162,8 @@ def _keep_people(source: Path, dest: Path) -> None:
     if raw.ndim != 4:
         dest.unlink(missing_ok=True)
         return
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_name(dest.name + ".part.npy")
-    np.save(tmp, to_markerflow(raw, layout))
-    tmp.replace(dest)
+    with atomic_path(dest) as tmp:
+        np.save(tmp, to_markerflow(raw, layout))
 
 
 def step_triangulation(
@@ -343,10 +342,7 @@ def _resolved(config: ProcessConfig) -> dict[str, Any]:
 
 
 def _write_report(path: Path, report: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(report, indent=2, default=float))
-    tmp.replace(path)
+    write_json_atomic(path, report)
 
 
 def process_trial(

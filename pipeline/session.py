@@ -21,7 +21,7 @@ file, or a directory of OpenPose-style JSON). A keypoint trial may add ``"fps"``
 that carry no frame rate) and ``"layout"`` (``body-25b``, say, where the files cannot tell).
 At most one trial is ``static``; with none, the model is scaled on the stillest window of
 the dynamic trials. ``sync`` says how the cameras are aligned in time
-(pipeline.sync_calibrated): ``none`` for hardware-synced cameras.
+(pipeline.sync.calibrated): ``none`` for hardware-synced cameras.
 Validation reports every problem at once.
 """
 
@@ -32,25 +32,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from pipeline.calibration_import import load_calibration
+from pipeline.calibration.toml_import import load_calibration
 from pipeline.camera import Camera, cameras_from_dict
 from pipeline.enhancer import HEIGHT_RANGE_M, MASS_RANGE_KG
-from pipeline.errors import PipelineError
-from pipeline.pose.errors import UnknownLayoutError
+from pipeline.errors import PipelineError, SessionError, UnknownLayoutError
 from pipeline.pose.layouts import get_layout
-from pipeline.sync import SYNC_METHODS, SyncMethod
+from pipeline.sync.velocity import SYNC_METHODS, SyncMethod
 
 SESSION_FORMAT = "markerflow-session"
 TrialKind = Literal["static", "dynamic"]
-
-
-class SessionError(PipelineError):
-    """session.json is invalid; ``problems`` lists every one found."""
-
-    def __init__(self, path: Path, problems: list[str]) -> None:
-        self.problems = problems
-        listing = "; ".join(problems)
-        super().__init__(f"{path}: {len(problems)} problem(s): {listing}")
 
 
 @dataclass(frozen=True)

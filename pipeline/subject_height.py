@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.enhancer import HEIGHT_RANGE_M
-from pipeline.errors import PipelineError
+from pipeline.errors import HeightEstimateError
+from pipeline.io.atomic import write_json_atomic
 from pipeline.trajectories import MarkerTrajectories
 
 #: Winter (2009): shoulder (acromion) height / stature.
@@ -31,10 +32,6 @@ MAX_FLEXION_DEG = 90.0
 MIN_FRAMES = 10
 
 _CHAIN = (("Heel", "Ankle"), ("Ankle", "Knee"), ("Knee", "Hip"), ("Hip", "Shoulder"))
-
-
-class HeightEstimateError(PipelineError):
-    """The keypoints cannot give the subject's height; the session must state it."""
 
 
 @dataclass(frozen=True)
@@ -127,8 +124,5 @@ def session_height(
         "segments_m": est.segments_m,
         "method": est.method,
     }
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache.with_name(cache.name + ".part")
-    tmp.write_text(json.dumps(how, indent=2))
-    tmp.replace(cache)
+    write_json_atomic(cache, how)
     return est.height_m, how

@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.camera import Camera
-from pipeline.errors import InputShapeError
-from pipeline.geometry_errors import TriangulationError
+from pipeline.errors import InputShapeError, TriangulationError
 
 
 @dataclass(frozen=True, eq=False)

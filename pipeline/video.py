@@ -9,11 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.errors import PipelineError
-
-
-class VideoError(PipelineError):
-    """A video cannot be opened, decoded, or does not match its camera's calibration."""
+from pipeline.errors import VideoError
 
 
 @dataclass(frozen=True)

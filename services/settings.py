@@ -42,7 +42,7 @@ class Settings(BaseSettings):
     #: Pose model for runs that name none: "auto" (the registered ONNX model), a model name,
     #: or "stub" (the colored-disk detector, for servers fed synthetic test sessions).
     default_pose: str = "auto"
-    #: Processes a worker's IK step uses (pipeline.ik_chunks); none: one per core. With a
+    #: Processes a worker's IK step uses (pipeline.opensim.ik_chunks); none: one per core. With a
     #: worker --concurrency above 1, give cores / concurrency.
     ik_workers: PositiveInt | None = None
     secret_key: SecretStr = Field(default=SecretStr(DEFAULT_SECRET))

@@ -16,7 +16,7 @@ import psycopg
 from psycopg import sql
 from sqlalchemy.engine import make_url
 
-from services.db.session import dispose_engines
+from services.db.engine import dispose_engines
 
 Backend = Literal["sqlite", "postgresql"]
 

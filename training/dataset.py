@@ -1,7 +1,7 @@
 """Training data: motions from four sources, rendered on training subjects, stored as shards.
 
 Sources: the motion library (seeds below benchmarks.accuracy.BENCH_SEED only), the procedural
-generator, user .mot files, and C3D motion capture (converted by pipeline.mocap). Each clip
+generator, user .mot files, and C3D motion capture (converted by pipeline.opensim.mocap). Each clip
 is rendered on one or more uniform variants of one base subject; each base subject belongs to
 one split (``seed % 10``: 0-7 train, 8 val, 9 test), so a body never crosses splits, and the
 split is stable however many subjects a preset has. One shard (NPZ) per base subject holds its
@@ -15,7 +15,6 @@ clip, for the model card and the benchmark-disjointness check.
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import zlib
 from collections.abc import Callable
@@ -27,8 +26,9 @@ from typing import Final
 import numpy as np
 
 from benchmarks.accuracy import BENCH_SEED
+from pipeline.io.atomic import atomic_path, write_json_atomic
 from pipeline.markers import KEYPOINTS, ROOT
-from pipeline.motions import MOTIONS, generate_motion
+from pipeline.synthetic.motions import MOTIONS, generate_motion
 from pipeline.trajectories import Coordinates
 from training.placement import check_mix, draw_offsets
 from training.procedural import ProceduralConfig, procedural_motion
@@ -227,17 +227,15 @@ def _render_subject(
     kp, mk, meta = render_clips(subject_seed, clips, config, converted)
     lengths = [m["frames"] for m in meta]
     path = out / "shards" / f"subject_{subject_seed:06d}.npz"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part.npz")
-    np.savez(
-        tmp,
-        keypoints=kp,
-        markers=mk,
-        offsets=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
-        height_m=np.array([m["height_m"] for m in meta], np.float32),
-        mass_kg=np.array([m["mass_kg"] for m in meta], np.float32),
-    )
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        np.savez(
+            tmp,
+            keypoints=kp,
+            markers=mk,
+            offsets=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+            height_m=np.array([m["height_m"] for m in meta], np.float32),
+            mass_kg=np.array([m["mass_kg"] for m in meta], np.float32),
+        )
     return {
         "subject": subject_seed,
         "split": split_of(subject_seed),
@@ -349,7 +347,5 @@ def build(config: DatasetConfig, out_dir: Path | str, progress: Progress | None 
         "frames": {s: sum(x["frames"] for x in shards if x["split"] == s) for s in SPLITS},
         "hours": sum(x["frames"] for x in shards) / config.rate_hz / 3600.0,
     }
-    tmp = out / "dataset.json.part"
-    tmp.write_text(json.dumps(summary, indent=1))
-    tmp.replace(out / "dataset.json")
+    write_json_atomic(out / "dataset.json", summary, indent=1)
     return summary

@@ -22,7 +22,7 @@ from scipy.optimize import least_squares
 from benchmarks.accuracy import BENCH_SEED
 from pipeline.enhancer import Enhancer, SubModel, load_enhancer
 from pipeline.markers import KEYPOINTS, ROOT_PAIR, indices
-from pipeline.synthetic import KEYPOINT_MARKERS, synthesize_trial
+from pipeline.synthetic.trials import KEYPOINT_MARKERS, synthesize_trial
 from training.placement import MIDLINE, PLACEMENTS_DIR, Placement, mirrored, trial_rotations
 
 #: The free parameters: (keypoint type, axes). Sided types are the right side's.
@@ -163,7 +163,7 @@ def main(argv: list[str] | None = None) -> None:
     source = (
         f"fitted by `python -m training.placement_fit`: offsets that make {cfg.enhancer} "
         "reproduce our true markers from our shifted noise-free keypoints (least squares, "
-        "mirrored left/right, ridge towards zero) on pipeline.synthetic trials of training "
+        "mirrored left/right, ridge towards zero) on pipeline.synthetic.trials trials of training "
         "seeds; see 'fit'"
     )
     data = Placement("v03_fitted", offsets, source).to_json()

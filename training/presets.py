@@ -19,7 +19,7 @@ from typing import Final
 
 from pipeline.errors import PipelineError
 from training.dataset import DatasetConfig
-from training.models import ModelConfig
+from training.networks import ModelConfig
 from training.train import TrainConfig
 
 #: Keypoint placements of the training clips (training.placement): a quarter ours, a quarter

@@ -1,9 +1,9 @@
 """Procedural motions: smooth, coordinated, physiologically bounded random joint trajectories.
 
-The library (pipeline.motions) covers a dozen named activities; this generator fills the space
-between them. Each clip draws a few smooth latent signals (cubic splines through random knots,
-spaced 0.35-1.5 s apart, so movements range from slow to brisk) and mixes them into every joint,
-with left/right loadings either in phase (squat-like) or in anti-phase (gait-like), plus a
+The library (pipeline.synthetic.motions) covers a dozen named activities; this generator fills
+the space between them. Each clip draws a few smooth latent signals (cubic splines through random
+knots, spaced 0.35-1.5 s apart, so movements range from slow to brisk) and mixes them into every
+joint, with left/right loadings either in phase (squat-like) or in anti-phase (gait-like), plus a
 smaller independent part per joint. A joint's value is its range squashed through tanh, so it
 stays inside physiological limits without kinks. The pelvis takes any orientation: upright with
 turning, lying (supine, prone, on a side), inverted, or tumbling through random orientations.
@@ -21,10 +21,10 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, Slerp
 
 from pipeline.errors import MotionLibraryError
-from pipeline.motions import COORDINATES, NEUTRAL_DEG
+from pipeline.synthetic.motions import COORDINATES, NEUTRAL_DEG
 from pipeline.trajectories import Coordinates
 
-#: Physiological ranges (degrees, pipeline.motions sign conventions) and the rest value.
+#: Physiological ranges (degrees, pipeline.synthetic.motions sign conventions) and the rest value.
 LIMITS_DEG: Final[dict[str, tuple[float, float, float]]] = {
     "hip_flexion": (-25.0, 120.0, 0.0),
     "hip_adduction": (-40.0, 25.0, -3.0),

@@ -3,7 +3,7 @@
 A base subject (its seed) fixes segment proportions within adult ranges; each base subject
 comes in the paper's uniform variants (90, 95, 100, 105, 110%). Rendering reads the keypoints
 and the 43 anatomical markers off the scaled model with OpenSim's forward kinematics, exactly
-as pipeline.synthetic does for the benchmark's (uniformly scaled) subjects.
+as pipeline.synthetic.trials does for the benchmark's (uniformly scaled) subjects.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import opensim
 
 from pipeline.errors import ModelAssetError
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, ROOT_PAIR
-from pipeline.motions import COORDINATES
-from pipeline.opensim_setup import marker_positions
-from pipeline.synthetic import BMI_RANGE, GENERIC_HEIGHT_M, KEYPOINT_MARKERS, generic_model
+from pipeline.opensim.setup import marker_positions
+from pipeline.synthetic.motions import COORDINATES
+from pipeline.synthetic.trials import BMI_RANGE, GENERIC_HEIGHT_M, KEYPOINT_MARKERS, generic_model
 from pipeline.trajectories import Coordinates
 from training.placement import (
     keypoint_bodies,

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from training.augment import PARTS, AugmentConfig, Part, fit_standardizer, make_batch
-from training.models import ModelConfig, build_model, n_parameters, warmup_lr
+from training.networks import ModelConfig, build_model, n_parameters, warmup_lr
 from training.windows import WindowSet, load_split
 
 log = logging.getLogger(__name__)

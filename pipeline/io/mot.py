@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import MotFormatError
+from pipeline.io.atomic import write_text_atomic
 from pipeline.trajectories import Coordinates
 
 
@@ -25,11 +26,7 @@ def write_mot(path: Path | str, coords: Coordinates, name: str = "Coordinates") 
     ]
     for t, row in zip(coords.times, coords.values, strict=True):
         lines.append(f"{t:.6f}\t" + "\t".join(f"{v:.8f}" for v in row))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
-    return path
+    return write_text_atomic(path, "\n".join(lines) + "\n")
 
 
 def read_mot(path: Path | str, rotational: tuple[str, ...] | None = None) -> Coordinates:

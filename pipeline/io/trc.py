@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import TrcFormatError
+from pipeline.io.atomic import write_text_atomic
 from pipeline.trajectories import MarkerTrajectories
 
 _SCALE_TO_M = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
@@ -36,11 +37,7 @@ def write_trc(path: Path | str, traj: MarkerTrajectories, units: str = "m") -> P
     for i in range(n_frames):
         cells = ["NaN" if math.isnan(v) else f"{v:.6f}" for v in data[i]]
         lines.append(f"{i + 1}\t{traj.times[i]:.6f}\t" + "\t".join(cells))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
-    return path
+    return write_text_atomic(path, "\n".join(lines) + "\n")
 
 
 def read_trc(path: Path | str) -> MarkerTrajectories:

@@ -2,7 +2,7 @@
 
 The ONNX top-down estimator is :class:`pipeline.pose.topdown.TopDownPoseEstimator`; readers
 of keypoints made elsewhere are in :mod:`pipeline.pose.keypoint_files`. (Imported from
-their modules, not here, so that ``models.pose_cards`` can use this package's layouts.)
+their modules, not here, so that ``pipeline.pose.cards`` can use this package's layouts.)
 """
 
 from pipeline.pose.layouts import LAYOUTS, Layout, get_layout, require_feet, to_markerflow

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import onnxruntime as ort
 
-from models.pose_cards import DetectorCard, PoseModelCard, get_detector_model
+from pipeline.errors import PoseError, PoseModelError
 from pipeline.pose.blazepose_decoding import (
     N_BODY,
     N_LANDMARKS,
@@ -39,11 +39,11 @@ from pipeline.pose.blazepose_roi import (
     roi_boxes,
     roi_from_points,
 )
-from pipeline.pose.errors import PoseError, PoseModelError
+from pipeline.pose.cards import DetectorCard, PoseModelCard, get_detector_model
 from pipeline.pose.layouts import get_layout
+from pipeline.pose.onnx_sessions import run_batched, verified_session
 from pipeline.pose.preprocessing import check_frame
 from pipeline.pose.result import PoseResult
-from pipeline.pose.sessions import run_batched, verified_session
 from pipeline.pose.tracking import TrackingConfig, TrackState, boxes_from_keypoints, track_step
 
 LANDMARK_OUTPUTS = ("landmarks", "presence", "heatmap")

@@ -6,10 +6,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from models.pose_cards import DetectorCard
-from pipeline.pose.errors import PoseModelError
+from pipeline.errors import PoseModelError
+from pipeline.pose.cards import DetectorCard
+from pipeline.pose.onnx_sessions import run_batched, verified_session
 from pipeline.pose.preprocessing import letterbox, normalize
-from pipeline.pose.sessions import run_batched, verified_session
 from pipeline.pose.tracking import iou
 
 

@@ -23,7 +23,6 @@ Where several people appear, the subject is chosen by
 from __future__ import annotations
 
 import json
-import os
 import re
 import zipfile
 from dataclasses import dataclass
@@ -31,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.pose.errors import KeypointFileError
+from pipeline.errors import KeypointFileError
+from pipeline.io.atomic import atomic_path
 from pipeline.pose.layouts import BODY_25, BODY_25B, Layout, get_layout, layout_for_count
 from pipeline.pose.result import PoseResult
 from pipeline.pose.tracking import TrackingConfig, select_subject
@@ -277,11 +277,6 @@ def inspect_keypoints_npz(path: Path) -> NpzSummary:
 def write_keypoints_npz(path: Path, result: PoseResult) -> None:
     """Write ``result`` as an NPZ :func:`read_keypoints_npz` reads (temporary name, then rename)."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     extra = {} if result.fps is None else {"fps": np.float64(result.fps)}
-    try:
-        with tmp.open("wb") as fh:
-            np.savez(fh, keypoints=result.keypoints, layout=np.str_(result.layout.name), **extra)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_path(path, parents=False) as tmp, tmp.open("wb") as fh:
+        np.savez(fh, keypoints=result.keypoints, layout=np.str_(result.layout.name), **extra)

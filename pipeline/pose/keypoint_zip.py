@@ -15,7 +15,7 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from pipeline.pose.errors import KeypointFileError
+from pipeline.errors import KeypointFileError
 from pipeline.pose.keypoint_files import frame_order, openpose_frames, parse_openpose_frame
 from pipeline.pose.layouts import Layout
 from pipeline.pose.result import PoseResult

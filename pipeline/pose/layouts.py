@@ -14,10 +14,9 @@ from typing import Final
 
 import numpy as np
 
-from pipeline.errors import InputShapeError
+from pipeline.errors import InputShapeError, NoFootKeypointsError, UnknownLayoutError
 from pipeline.markers import KEYPOINTS, ROOT, ROOT_PAIR
 from pipeline.pose.blazepose_decoding import SMALL_TOE_RULE
-from pipeline.pose.errors import NoFootKeypointsError, UnknownLayoutError
 
 FOOT_KEYPOINTS: Final[tuple[str, ...]] = tuple(
     f"{side}{part}" for part in ("Heel", "SmallToe", "BigToe") for side in "RL"

@@ -12,8 +12,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from pipeline.errors import InputShapeError
-from pipeline.pose.errors import FrameError
+from pipeline.errors import FrameError, InputShapeError
 
 #: Pixel value YOLOX/RTMDet pad letterboxed detector inputs with.
 LETTERBOX_PAD = 114

@@ -11,9 +11,9 @@ from typing import Literal
 
 import onnxruntime as ort
 
-from pipeline.pose.errors import PoseModelError
+from pipeline.errors import PoseModelError
 from pipeline.pose.layouts import Layout
-from pipeline.pose.sessions import signature
+from pipeline.pose.onnx_sessions import signature
 
 DEFAULT_SIMCC_SPLIT_RATIO = 2.0
 

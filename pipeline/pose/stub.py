@@ -1,4 +1,4 @@
-"""A stand-in pose estimator for rendered videos: it finds :mod:`pipeline.render`'s disks.
+"""A stand-in pose estimator for rendered videos: it finds :mod:`pipeline.synthetic.render`'s disks.
 
 It reads pixels only, never the truth. Colours are compared in the opponent plane (each BGR
 pixel minus its grey level, i.e. its component orthogonal to ``(1, 1, 1)``): blending a disk
@@ -38,11 +38,11 @@ from typing import Final
 import cv2
 import numpy as np
 
+from pipeline.errors import FrameError
 from pipeline.markers import KEYPOINTS, ROOT
-from pipeline.pose.errors import FrameError
 from pipeline.pose.layouts import BODY_25
 from pipeline.pose.result import PoseResult
-from pipeline.render import PALETTE_BGR
+from pipeline.synthetic.render import PALETTE_BGR
 from pipeline.video import probe_video, read_frames
 
 STUB_VERSION: Final[str] = "stub-disks-1"
@@ -201,7 +201,8 @@ def _measure(
 
 
 class StubDetector:
-    """:class:`~pipeline.pose.result.PoseEstimator` for :mod:`pipeline.render`'s videos."""
+    """:class:`~pipeline.pose.result.PoseEstimator` for the videos of
+    :mod:`pipeline.synthetic.render`."""
 
     def __init__(self, config: StubConfig | None = None) -> None:
         self.config = config or StubConfig()

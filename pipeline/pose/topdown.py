@@ -16,8 +16,9 @@ from itertools import islice
 import numpy as np
 import onnxruntime as ort
 
-from models.pose_cards import DetectorCard, PoseModelCard
+from pipeline.errors import PoseError, PoseModelError
 from pipeline.pose.blazepose import BlazePoseConfig, BlazePoseEstimator
+from pipeline.pose.cards import DetectorCard, PoseModelCard
 from pipeline.pose.decoding import (
     Refine,
     decode_heatmaps,
@@ -26,8 +27,8 @@ from pipeline.pose.decoding import (
     flip_back_simcc,
 )
 from pipeline.pose.detector import PersonDetector
-from pipeline.pose.errors import PoseError, PoseModelError
 from pipeline.pose.layouts import Layout, flip_indices, get_layout
+from pipeline.pose.onnx_sessions import run_batched, verified_session
 from pipeline.pose.preprocessing import (
     apply_affine,
     box_center_scale,
@@ -39,7 +40,6 @@ from pipeline.pose.preprocessing import (
     warp_crops,
 )
 from pipeline.pose.result import PoseResult
-from pipeline.pose.sessions import run_batched, verified_session
 from pipeline.pose.signatures import check_pose_signature
 from pipeline.pose.tracking import (
     TrackingConfig,

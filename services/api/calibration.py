@@ -9,7 +9,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from pipeline.camera import cameras_from_dict
-from pipeline.geometry_errors import CalibrationError
+from pipeline.errors import CalibrationError
 
 MAX_CAMERA_NAME = 64  # uploads.camera is VARCHAR(64)
 

@@ -15,7 +15,7 @@ from contextlib import asynccontextmanager
 
 import anyio.to_thread
 
-from services.db.session import POOL_SIZE
+from services.db.engine import POOL_SIZE
 
 API_THREADS = 40
 DB_SESSIONS = POOL_SIZE

@@ -18,9 +18,9 @@ from services.api.dispatch import Dispatcher
 from services.api.errors import ApiError, not_found
 from services.api.schemas.common import MAX_ID
 from services.db import accounts, batches, capture, runs, subjects
-from services.db.models import Artifact, Batch, CaptureSession, Run, Subject, Trial, User
+from services.db.engine import get_sessionmaker
 from services.db.paging import MAX_LIMIT
-from services.db.session import get_sessionmaker
+from services.db.tables import Artifact, Batch, CaptureSession, Run, Subject, Trial, User
 from services.settings import Settings
 from services.storage import ArtifactStore
 

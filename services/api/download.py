@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session
 
 from services.db import artifacts
 from services.db.enums import ArtifactKind
-from services.db.models import CaptureSession, Trial
+from services.db.tables import CaptureSession, Trial
 from services.storage import CHUNK_BYTES, ArtifactStore
 
 # Where each artifact kind goes; {t} is the trial's file-safe name.

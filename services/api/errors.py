@@ -20,7 +20,7 @@ from sqlalchemy.exc import DataError as SQLDataError
 from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from pipeline.geometry_errors import CalibrationError
+from pipeline.errors import CalibrationError
 from services.api.input_policy import echo
 from services.db.errors import (
     ConflictError,

@@ -23,7 +23,7 @@ from services.api.errors import ApiError
 from services.api.schemas.runs import RunOverrides
 from services.db import capture, runs
 from services.db.enums import RunStatus, TrialStatus, UploadKind
-from services.db.models import Run, Trial
+from services.db.tables import Run, Trial
 from services.settings import get_settings
 
 log = logging.getLogger(__name__)
@@ -101,7 +101,7 @@ def resolve_settings(
 
 def check_pose(name: str, field: str = "pose") -> str:
     """'auto', 'stub' or a registered pose model; 422 listing the registered ones otherwise."""
-    from models.pose_cards import list_pose_models
+    from pipeline.pose.cards import list_pose_models
 
     known = sorted({card.name for card in list_pose_models()})
     if name in ("auto", "stub") or name in known:
@@ -117,8 +117,8 @@ def check_pose(name: str, field: str = "pose") -> str:
 def require_models(db: Session, trial: Trial, settings: dict[str, Any]) -> None:
     """422 naming the fetch command when the run's enhancer, or (for a trial with videos) its
     pose model, is not installed on this server: refused now rather than failed later."""
-    from models.pose_cards import get_pose_model
-    from pipeline.pose.errors import PoseModelError
+    from pipeline.errors import PoseModelError
+    from pipeline.pose.cards import get_pose_model
 
     enhancer = load_registry().get(settings["enhancer"], "enhancer")
     if not enhancer.installed():

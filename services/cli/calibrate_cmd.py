@@ -1,7 +1,7 @@
 """`markerflow calibrate intrinsics|extrinsics|import`: checkerboard calibration to JSON.
 
 Board sizes count inner corners, as OpenCV does; OpenCap's 11x8 board with 60 mm squares is
-the default. World frame and board placements: ``pipeline.calibration``.
+the default. World frame and board placements: ``pipeline.calibration.checkerboard``.
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from pipeline.calibration import Placement, calibrate_extrinsics, calibrate_intrinsics
-from pipeline.calibration_import import SourceUp, cameras_from_opencap, read_toml
-from pipeline.calibration_qualisys import load_qca
+from pipeline.calibration.checkerboard import Placement, calibrate_extrinsics, calibrate_intrinsics
+from pipeline.calibration.qualisys import load_qca
+from pipeline.calibration.toml_import import SourceUp, cameras_from_opencap, read_toml
 from pipeline.camera import Camera, load_cameras, save_cameras, unique_cameras
-from pipeline.geometry_errors import CalibrationError
+from pipeline.errors import CalibrationError
 from pipeline.video import check_matches_calibration, probe_video, read_frames
 from services.cli.errors import friendly
 from services.cli.progress import step_progress

@@ -12,9 +12,9 @@ from rich.table import Table
 
 from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
 from pipeline.io.trc import write_trc
-from pipeline.kinematics import run_ik, scale_model
 from pipeline.metrics import kinematic_error
-from pipeline.synthetic import synthesize_trial, write_trial
+from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.synthetic.trials import synthesize_trial, write_trial
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
 

@@ -10,8 +10,8 @@ import typer
 from rich.console import Console
 
 from pipeline.io.trc import read_trc
-from pipeline.kinematics import run_ik, scale_model
-from pipeline.opensim_setup import MARKERSETS
+from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.opensim.setup import MARKERSETS
 from services.cli.errors import friendly
 
 console = Console(highlight=False, soft_wrap=True)

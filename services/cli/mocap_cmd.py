@@ -35,7 +35,7 @@ def to_coordinates(
 
     import numpy as np
 
-    from pipeline.mocap import MocapConfig, c3d_to_coordinates
+    from pipeline.opensim.mocap import MocapConfig, c3d_to_coordinates
 
     cfg = MocapConfig(markerset=markerset, rate_hz=rate_hz or None)
     with tempfile.TemporaryDirectory(prefix="markerflow-mocap-") as tmp:

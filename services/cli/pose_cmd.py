@@ -9,14 +9,14 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from models.pose_cards import (
+from pipeline.errors import PoseModelError
+from pipeline.pose.cards import (
     IMAGENET_MEAN,
     IMAGENET_STD,
     PoseOutput,
     add_detector_model,
     add_pose_model,
 )
-from pipeline.pose.errors import PoseModelError
 from pipeline.pose.layouts import LAYOUTS
 from services.cli.errors import friendly
 

@@ -15,7 +15,7 @@ from pipeline.filtering import FilterConfig
 from pipeline.parallel import default_workers
 from pipeline.process import ProcessConfig, process_session
 from pipeline.session import load_session
-from pipeline.sync import SyncConfig, SyncMethod
+from pipeline.sync.velocity import SyncConfig, SyncMethod
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
 

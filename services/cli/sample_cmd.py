@@ -8,7 +8,6 @@ mass and ``participant_height = 'auto'``. There is no static trial.
 
 from __future__ import annotations
 
-import json
 import shutil
 import tempfile
 import tomllib
@@ -21,9 +20,10 @@ from rich.console import Console
 
 from models.fetch import check_wheel, download_wheel, install_from_wheel
 from models.registry import ModelEntry, load_registry
-from pipeline.calibration_qualisys import load_qca
+from pipeline.calibration.qualisys import load_qca
 from pipeline.camera import save_cameras
 from pipeline.errors import ModelAssetError, PipelineError
+from pipeline.io.atomic import write_json_atomic
 from services.cli.errors import friendly
 
 console = Console(soft_wrap=True)
@@ -89,9 +89,7 @@ def build_pose2sim_demo(entry: ModelEntry, out_dir: Path) -> dict[str, Any]:
             "license": entry.license,
         },
     }
-    tmp = out_dir / "session.json.part"
-    tmp.write_text(json.dumps(doc, indent=2))
-    tmp.replace(out_dir / "session.json")
+    write_json_atomic(out_dir / "session.json", doc)
     return doc
 
 

@@ -81,7 +81,7 @@ def _wait_healthy(base_url: str, proc: subprocess.Popen[bytes], log: Path) -> No
 def _demo_token(database_url: str) -> str:
     """A fresh token for the demo user (created on the first run)."""
     from services.db import accounts
-    from services.db.session import session_scope
+    from services.db.engine import session_scope
 
     with session_scope(database_url) as db:
         user = accounts.get_user_by_email(db, DEMO_EMAIL)
@@ -93,7 +93,7 @@ def _demo_token(database_url: str) -> str:
 def _errors(truth_dir: Path, report_path: Path, mot_path: Path) -> dict[str, float]:
     from pipeline.io.mot import read_mot
     from pipeline.metrics import kinematic_error
-    from pipeline.synthetic_session import truth_kinematics
+    from pipeline.synthetic.sessions import truth_kinematics
 
     report = json.loads(report_path.read_text())
     first = report["steps"]["triangulation"]["first_frame"]["cam0"]
@@ -101,7 +101,7 @@ def _errors(truth_dir: Path, report_path: Path, mot_path: Path) -> dict[str, flo
 
 
 def _run_flow(base_url: str, token: str, data_dir: Path) -> Path:
-    from pipeline.synthetic_session import SessionConfig, write_session
+    from pipeline.synthetic.sessions import SessionConfig, write_session
     from services.client import Client
 
     root = data_dir / "sessions" / time.strftime("%Y%m%d-%H%M%S")

@@ -30,7 +30,7 @@ def trial(
     rate_hz: Annotated[float, typer.Option(min=1.0, help="Frame rate.")] = 60.0,
 ) -> None:
     """Write keypoints.trc, markers.trc, truth.mot and subject.json for one motion."""
-    from pipeline.synthetic import synthesize_trial, write_trial
+    from pipeline.synthetic.trials import synthesize_trial, write_trial
 
     result = synthesize_trial(
         motion, seed, noise_mm=noise_mm, rate_hz=rate_hz, duration_s=duration_s
@@ -51,7 +51,7 @@ def trial(
 @friendly
 def list_motions() -> None:
     """The motion library, in and out of the enhancer's training distribution."""
-    from pipeline.motions import MOTIONS
+    from pipeline.synthetic.motions import MOTIONS
 
     table = Table("motion", "distribution", "default s", "description")
     for spec in MOTIONS.values():

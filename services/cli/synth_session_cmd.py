@@ -43,7 +43,7 @@ def synth_session(
     ] = None,
 ) -> None:
     """Write session.json, calibration.json, videos/<trial>/<camera>.mp4 and truth/<trial>/."""
-    from pipeline.synthetic_session import SessionConfig, write_session
+    from pipeline.synthetic.sessions import SessionConfig, write_session
 
     size = parse_resolution(resolution)
     names = tuple(m.strip() for m in motions.split(",") if m.strip())

@@ -44,7 +44,7 @@ def _fail(exc: Exception) -> typer.Exit:
 def create_user(email: str, *, admin: bool = False, token_name: str = "default") -> tuple[int, str]:
     """Create a user and a first token; returns (user id, plaintext token)."""
     from services.db import accounts
-    from services.db.session import session_scope
+    from services.db.engine import session_scope
 
     with session_scope(_database_url()) as db:
         user, issued = accounts.create_user_with_token(
@@ -56,8 +56,8 @@ def create_user(email: str, *, admin: bool = False, token_name: str = "default")
 def create_token(email: str, *, name: str = "cli") -> str:
     """A new token for an existing user; returns its plaintext."""
     from services.db import accounts
+    from services.db.engine import session_scope
     from services.db.errors import NotFoundError
-    from services.db.session import session_scope
 
     with session_scope(_database_url()) as db:
         user = accounts.get_user_by_email(db, email)

@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 
 from services.db.base import utcnow
 from services.db.errors import ConflictError, FieldValidationError
-from services.db.models import ApiToken, User
+from services.db.tables import ApiToken, User
 
 TOKEN_PREFIX = "mf_"
 DISPLAY_PREFIX_LEN = 8

@@ -9,7 +9,7 @@ from sqlalchemy.orm import Session
 from services.db.base import utcnow
 from services.db.enums import ArtifactKind, StepName
 from services.db.errors import FieldValidationError
-from services.db.models import Artifact
+from services.db.tables import Artifact
 
 
 def upsert_artifact(

@@ -9,8 +9,8 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from services.db.enums import RunStatus
-from services.db.models import Batch, Run
 from services.db.paging import Page, paginate
+from services.db.tables import Batch, Run
 
 
 def create_batch(

@@ -11,9 +11,9 @@ from sqlalchemy.orm import Session
 from services.db.base import utcnow
 from services.db.enums import TrialKind, TrialStatus, UploadKind, check_trial_transition
 from services.db.errors import FieldValidationError, NotFoundError
-from services.db.models import CaptureSession, Trial, Upload
 from services.db.paging import Page, created_between, paginate
 from services.db.subjects import get_owned_subject
+from services.db.tables import CaptureSession, Trial, Upload
 
 SHA256_HEX_DIGITS = frozenset("0123456789abcdef")
 

@@ -15,8 +15,8 @@ from sqlalchemy.orm import Session
 from services.db.base import utcnow
 from services.db.enums import RunStatus, StepName, StepStatus, check_run_transition
 from services.db.errors import FieldValidationError, NotFoundError
-from services.db.models import CaptureSession, Run, RunStep, Trial
 from services.db.paging import Page, created_between, paginate
+from services.db.tables import CaptureSession, Run, RunStep, Trial
 
 ALL_STEPS: tuple[StepName, ...] = tuple(StepName)
 

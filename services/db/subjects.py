@@ -9,8 +9,8 @@ from sqlalchemy.orm import Session
 
 from services.db.enums import Sex
 from services.db.errors import FieldValidationError
-from services.db.models import Subject
 from services.db.paging import Page, paginate
+from services.db.tables import Subject
 
 HEIGHT_RANGE_M = (0.5, 2.5)
 MASS_RANGE_KG = (10.0, 300.0)

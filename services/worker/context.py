@@ -24,7 +24,7 @@ from pipeline.process import ProcessConfig
 from pipeline.session import Session, SubjectInfo, TrialSpec
 from services.db.enums import TrialKind, UploadKind
 from services.db.errors import NotFoundError
-from services.db.models import CaptureSession, Run, Subject, Trial, Upload
+from services.db.tables import CaptureSession, Run, Subject, Trial, Upload
 from services.settings import get_settings
 from services.storage import ArtifactStore, run_prefix, trial_prefix
 

@@ -15,8 +15,8 @@ from kombu.utils.url import maybe_sanitize_url
 from sqlalchemy.exc import SQLAlchemyError
 
 from services.api.dispatch import DispatchError
+from services.db.engine import session_scope
 from services.db.errors import NotFoundError
-from services.db.session import session_scope
 from services.settings import Settings, get_settings
 from services.worker.app import create_celery
 from services.worker.orchestration import canvases, plan_run

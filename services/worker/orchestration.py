@@ -18,7 +18,7 @@ own uses the static trial's current run's model; its IK waits while that run is 
 running, and fails ("process the static trial first") when it failed or was never processed.
 
 A dynamic run in a session with no static trial scales on its own stillest window (as
-`markerflow process` does, via `pipeline.scaling_source`)::
+`markerflow process` does, via `pipeline.opensim.scaling_source`)::
 
     chain(group(pose...), triangulation, enhancement, scaling, ik, finalize)
 
@@ -40,7 +40,7 @@ from sqlalchemy.orm import Session as DbSession
 
 from services.db.enums import TrialKind
 from services.db.errors import NotFoundError
-from services.db.models import CaptureSession, Run, Trial
+from services.db.tables import CaptureSession, Run, Trial
 from services.worker.queues import TaskName
 
 

@@ -7,7 +7,6 @@ transactions short, and none is open while a step computes.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,8 +14,8 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session as DbSession
 
-from pipeline.errors import PipelineError
-from pipeline.geometry_errors import FilteringError, SyncError
+from pipeline.errors import FilteringError, PipelineError, SyncError
+from pipeline.io.atomic import write_json_atomic
 from pipeline.process import trial_dir
 from services.db import artifacts, capture, runs
 from services.db.enums import (
@@ -27,7 +26,7 @@ from services.db.enums import (
     TrialKind,
     TrialStatus,
 )
-from services.db.models import Artifact, Run, RunStep, Trial
+from services.db.tables import Artifact, Run, RunStep, Trial
 from services.storage import ArtifactStore, StoredObject, artifact_key
 from services.worker.context import RunContext
 
@@ -107,11 +106,7 @@ def mark_started(path: Path) -> bool:
 
 
 def write_json(path: Path, data: dict[str, Any]) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.part")
-    tmp.write_text(json.dumps(data, indent=2, default=float))
-    tmp.replace(path)
-    return path
+    return write_json_atomic(path, data)
 
 
 # --- reading ------------------------------------------------------------------------------

@@ -30,9 +30,9 @@ from sqlalchemy.exc import OperationalError, SQLAlchemyError
 
 from pipeline import process
 from pipeline.errors import PipelineError
+from services.db.engine import dispose_engines, session_scope
 from services.db.enums import ArtifactKind, StepName
-from services.db.models import Run
-from services.db.session import dispose_engines, session_scope
+from services.db.tables import Run
 from services.path_redaction import redact_paths, redact_tree
 from services.settings import get_settings
 from services.storage import LocalArtifactStore

@@ -16,7 +16,7 @@ from benchmarks.enhancers import (
     write_json,
 )
 from pipeline.markers import KEYPOINTS, ROOT
-from pipeline.synthetic import synthesize_trial
+from pipeline.synthetic.trials import synthesize_trial
 
 
 def test_one_motion_json_shape(tmp_path: Path) -> None:

@@ -22,11 +22,11 @@ from typing import Any
 import httpx
 import pytest
 
-from pipeline.synthetic_session import SessionConfig, SyntheticSession, write_session
+from pipeline.synthetic.sessions import SessionConfig, SyntheticSession, write_session
 from services.dashboard.mount import STATIC_DIR
 from services.db import accounts
+from services.db.engine import session_scope
 from services.db.migrate import upgrade_head
-from services.db.session import session_scope
 from tests.scratch_db import scratch_database
 
 REPO = Path(__file__).resolve().parents[2]

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline.synthetic_session import SyntheticSession
+from pipeline.synthetic.sessions import SyntheticSession
 from tests.dashboard.conftest import Stack
 
 PROCESS_TIMEOUT_S = 300.0

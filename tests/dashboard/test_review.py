@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from pipeline.synthetic_session import SyntheticSession
+from pipeline.synthetic.sessions import SyntheticSession
 from tests.dashboard.conftest import Stack
 from tests.dashboard.helpers import (
     PROCESS_TIMEOUT_S,

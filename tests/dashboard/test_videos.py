@@ -18,7 +18,7 @@ from models.registry import assets_root
 from pipeline.camera import Camera, cameras_to_dict
 from pipeline.markers import KEYPOINTS
 from pipeline.pose.stub import StubDetector
-from pipeline.synthetic_session import SyntheticSession
+from pipeline.synthetic.sessions import SyntheticSession
 from tests.dashboard.conftest import Stack
 from tests.dashboard.helpers import (
     UI_TIMEOUT_MS,

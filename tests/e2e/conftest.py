@@ -28,11 +28,11 @@ import redis
 
 from pipeline.io.mot import read_mot
 from pipeline.metrics import kinematic_error
-from pipeline.synthetic_session import SessionConfig, truth_kinematics, write_session
+from pipeline.synthetic.sessions import SessionConfig, truth_kinematics, write_session
 from services.client import Client
 from services.db import accounts
+from services.db.engine import session_scope
 from services.db.migrate import upgrade_head
-from services.db.session import session_scope
 from services.processes import LoggedProcess
 from services.settings import Settings
 from services.worker.embedded import worker_command, worker_env

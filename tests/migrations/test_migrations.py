@@ -14,14 +14,14 @@ from sqlalchemy import inspect, text
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from services.db import models  # noqa: F401  (registers the tables)
+from services.db import tables  # noqa: F401  (registers the tables)
 from services.db.accounts import create_user
 from services.db.base import Base
 from services.db.capture import create_session, create_trial
+from services.db.engine import make_engine
 from services.db.enums import TrialKind
 from services.db.migrate import ALEMBIC_INI, alembic_config, downgrade, upgrade_head
 from services.db.runs import create_run
-from services.db.session import make_engine
 from services.db.subjects import create_subject
 from services.settings import get_settings
 

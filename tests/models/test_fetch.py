@@ -6,10 +6,10 @@ import pytest
 
 import models.registry
 from models.fetch import fetch_all
-from models.pose_cards import get_detector_model, get_pose_model
 from models.registry import load_registry, parse_manifest, sha256_of
 from models.tflite_onnx import CONVERTER_VERSION
 from pipeline.errors import ModelAssetError
+from pipeline.pose.cards import get_detector_model, get_pose_model
 
 
 def _wheel(tmp_path: Path, payload: bytes) -> Path:

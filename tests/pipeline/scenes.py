@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 
 from pipeline.camera import Camera
-from pipeline.rig import look_at as rig_look_at
+from pipeline.synthetic.rig import look_at as rig_look_at
 
 W, H = 960, 540
 K_TRUE = np.array([[800.0, 0.0, 485.0], [0.0, 805.0, 265.0], [0.0, 0.0, 1.0]])

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 
 from pipeline.camera import Camera, load_cameras, save_cameras
-from pipeline.errors import InputShapeError
-from pipeline.geometry_errors import CalibrationError
+from pipeline.errors import CalibrationError, InputShapeError
 from tests.pipeline.scenes import DIST_TRUE, K_TRUE, H, W, make_camera
 
 

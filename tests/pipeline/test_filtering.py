@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 
-from pipeline.errors import InputShapeError
+from pipeline.errors import FilteringError, InputShapeError
 from pipeline.filtering import FilterConfig, Gap, Segment, filter_trajectories
-from pipeline.geometry_errors import FilteringError
 
 RATE_HZ = 100.0
 

@@ -15,7 +15,7 @@ from benchmarks.pose2sim_run import _body25, _calib_toml
 from pipeline.io.mot import read_mot
 from pipeline.process import ProcessConfig, process_session
 from pipeline.session import load_session
-from pipeline.synthetic_faults import Faults, write_fault_session
+from pipeline.synthetic.faults import Faults, write_fault_session
 
 
 def _pose2sim_project(native: Path, root: Path) -> Path:

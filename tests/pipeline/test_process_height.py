@@ -10,7 +10,7 @@ from pipeline.camera import Camera
 from pipeline.io.trc import write_trc
 from pipeline.process import ProcessConfig, height_path, step_enhancement
 from pipeline.session import Session, SubjectInfo, TrialSpec
-from pipeline.synthetic import synthesize_trial
+from pipeline.synthetic.trials import synthesize_trial
 
 
 def test_auto_height_is_estimated_once_and_reported(tmp_path: Path) -> None:

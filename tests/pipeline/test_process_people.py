@@ -10,9 +10,9 @@ from pipeline.io.trc import read_trc
 from pipeline.pose.layouts import BODY_25
 from pipeline.pose.stub import BODY25_INDEX
 from pipeline.process import ProcessConfig, process_session
-from pipeline.rig import virtual_rig
 from pipeline.session import load_session
-from pipeline.synthetic import synthesize_trial
+from pipeline.synthetic.rig import virtual_rig
+from pipeline.synthetic.trials import synthesize_trial
 
 
 def _body25(cam, points: np.ndarray) -> np.ndarray:

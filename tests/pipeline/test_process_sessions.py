@@ -6,8 +6,8 @@ import pytest
 
 from pipeline.process import ProcessConfig, process_session
 from pipeline.session import load_session
-from pipeline.sync import SyncConfig
-from pipeline.synthetic_faults import Faults, write_fault_session
+from pipeline.sync.velocity import SyncConfig
+from pipeline.synthetic.faults import Faults, write_fault_session
 
 
 @pytest.mark.slow

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from pipeline.camera import Camera, save_cameras
-from pipeline.session import SessionError, load_session
+from pipeline.errors import SessionError
+from pipeline.session import load_session
 
 
 def _camera(name: str) -> Camera:

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.session import SessionError, load_session
+from pipeline.errors import SessionError
+from pipeline.session import load_session
 from tests.pipeline.sample_data import demo_file
 
 

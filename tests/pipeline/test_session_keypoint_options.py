@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from pipeline.camera import Camera, save_cameras
-from pipeline.errors import PipelineError
+from pipeline.errors import PipelineError, SessionError
 from pipeline.pose.keypoint_files import read_keypoints_npz, write_keypoints_npz
 from pipeline.pose.layouts import HALPE_26
 from pipeline.pose.result import PoseResult
 from pipeline.process import ProcessConfig, step_pose
-from pipeline.session import SessionError, load_session
+from pipeline.session import load_session
 
 
 def _camera(name: str) -> Camera:

@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from pipeline.subject_height import HeightEstimateError, estimate_height
-from pipeline.synthetic import synthesize_trial
+from pipeline.errors import HeightEstimateError
+from pipeline.subject_height import estimate_height
+from pipeline.synthetic.trials import synthesize_trial
 from pipeline.trajectories import MarkerTrajectories
 
 

@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from pipeline.camera import Camera
-from pipeline.errors import InputShapeError
-from pipeline.geometry_errors import TriangulationError
+from pipeline.errors import InputShapeError, TriangulationError
 from pipeline.triangulation import triangulate
 
 K_CAM = np.array([[1000.0, 0.0, 640.0], [0.0, 1000.0, 360.0], [0.0, 0.0, 1.0]])

@@ -4,8 +4,9 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline.calibration_qualisys import load_qca
-from pipeline.video import VideoError, check_matches_calibration, probe_video, read_frames
+from pipeline.calibration.qualisys import load_qca
+from pipeline.errors import VideoError
+from pipeline.video import check_matches_calibration, probe_video, read_frames
 from tests.pipeline.sample_data import demo_file
 
 

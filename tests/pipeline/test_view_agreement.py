@@ -6,8 +6,8 @@ from scipy.spatial.transform import Rotation
 
 from pipeline.left_right import fix_left_right, mirror_indices
 from pipeline.markers import KEYPOINTS
-from pipeline.rig import virtual_rig
-from pipeline.synthetic import synthesize_trial
+from pipeline.synthetic.rig import virtual_rig
+from pipeline.synthetic.trials import synthesize_trial
 from pipeline.triangulation import triangulate
 from pipeline.view_agreement import triangulate_trial
 

@@ -10,12 +10,12 @@ import pipeline.enhancer as enhancer_module
 from models.registry import parse_manifest
 from pipeline.enhancer import EnhancerConfig, enhance
 from pipeline.markers import ANATOMICAL_MARKERS
-from pipeline.synthetic import synthesize_trial
+from pipeline.synthetic.trials import synthesize_trial
 from training.augment import PARTS
 from training.card import build_card
 from training.evaluate import enhance_with, heldout_rmse_mm, local_enhancer
 from training.export import check_onnx, export_onnx, manifest_block, write_part
-from training.models import ModelConfig, build_model
+from training.networks import ModelConfig, build_model
 
 torch.set_num_threads(1)
 TINY = {

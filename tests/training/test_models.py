@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from training.augment import PARTS
-from training.models import ModelConfig, build_model, n_parameters, warmup_lr
+from training.networks import ModelConfig, build_model, n_parameters, warmup_lr
 from training.train import TrainConfig, load_checkpoint, train
 
 torch.set_num_threads(1)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pipeline.markers import KEYPOINTS, ROOT
-from pipeline.synthetic import KEYPOINT_MARKERS, synthesize_trial
+from pipeline.synthetic.trials import KEYPOINT_MARKERS, synthesize_trial
 from training.placement import (
     PlacementError,
     keypoint_bodies,

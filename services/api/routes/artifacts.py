@@ -10,7 +10,7 @@ from services.api.errors import ApiError
 from services.api.schemas.artifacts import ArtifactPublic
 from services.api.schemas.common import Page
 from services.db import artifacts
-from services.db.models import Artifact
+from services.db.tables import Artifact
 
 router = APIRouter(tags=["artifacts"])
 

@@ -40,8 +40,8 @@ from services.api.schemas.batches import (
 )
 from services.api.schemas.common import Page
 from services.db import batches
-from services.db.models import Batch, CaptureSession, Run, Trial
 from services.db.paging import created_between, paginate
+from services.db.tables import Batch, CaptureSession, Run, Trial
 
 router = APIRouter(prefix="/batches", tags=["batches"])
 

@@ -22,8 +22,8 @@ from fastapi.responses import FileResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
+from pipeline.errors import KeypointFileError
 from pipeline.markers import KEYPOINTS
-from pipeline.pose.errors import KeypointFileError
 from pipeline.pose.keypoint_files import read_keypoints_npz
 from services.api.calibration import camera_names
 from services.api.deps import (
@@ -41,7 +41,7 @@ from services.api.schemas.common import Page
 from services.api.schemas.media import CameraKeypoints2D, RunKeypoints2D, TrialVideo
 from services.db import accounts, artifacts, capture
 from services.db.enums import ArtifactKind, UploadKind
-from services.db.models import Artifact, Trial, Upload
+from services.db.tables import Artifact, Trial, Upload
 from services.settings import Settings
 from services.storage import ArtifactStore
 

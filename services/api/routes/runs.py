@@ -33,7 +33,7 @@ from services.api.schemas.common import DateTime, Id, Page
 from services.api.schemas.runs import RunOverrides, RunPublic, RunQueued
 from services.db import runs
 from services.db.enums import RunStatus
-from services.db.models import Run, Trial
+from services.db.tables import Run, Trial
 
 router = APIRouter(tags=["runs"])
 

@@ -18,7 +18,7 @@ from services.api.responses import commit_response
 from services.api.schemas.common import DateTime, Id, Page
 from services.api.schemas.sessions import SessionCreate, SessionPublic, SessionUpdate
 from services.db import capture
-from services.db.models import CaptureSession, Trial
+from services.db.tables import CaptureSession, Trial
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 

@@ -11,7 +11,7 @@ from services.api.responses import commit_response
 from services.api.schemas.common import Page
 from services.api.schemas.subjects import SubjectCreate, SubjectPublic, SubjectUpdate
 from services.db import subjects
-from services.db.models import CaptureSession, Subject
+from services.db.tables import CaptureSession, Subject
 
 router = APIRouter(prefix="/subjects", tags=["subjects"])
 

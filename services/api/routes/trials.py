@@ -15,7 +15,7 @@ from services.api.schemas.common import DateTime, Id, Page
 from services.api.schemas.trials import TrialCreate, TrialPublic, TrialUpdate
 from services.db import capture
 from services.db.enums import TrialKind, TrialStatus
-from services.db.models import Trial
+from services.db.tables import Trial
 from services.storage import trial_prefix
 
 router = APIRouter(prefix="/trials", tags=["trials"])

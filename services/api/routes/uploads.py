@@ -31,7 +31,7 @@ from services.api.schemas.common import Page
 from services.api.schemas.uploads import UploadPublic
 from services.db import capture
 from services.db.enums import TrialStatus, UploadKind
-from services.db.models import Trial, Upload
+from services.db.tables import Trial, Upload
 from services.storage import ArtifactStore, UploadTooLargeError, upload_key
 
 log = logging.getLogger(__name__)

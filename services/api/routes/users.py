@@ -9,7 +9,7 @@ from services.api.deps import AdminUser, CurrentUser, PagingDep, SessionDep
 from services.api.schemas.common import Page
 from services.api.schemas.users import TokenIssued, TokenPublic, UserCreate, UserCreated, UserPublic
 from services.db import accounts
-from services.db.models import User
+from services.db.tables import User
 
 router = APIRouter(prefix="/users", tags=["users"])
 

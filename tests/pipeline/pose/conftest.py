@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from models.pose_cards import IMAGENET_MEAN, IMAGENET_STD, PoseModelCard, add_pose_model
-from pipeline.pose import synthetic
+from pipeline.pose.cards import IMAGENET_MEAN, IMAGENET_STD, PoseModelCard, add_pose_model
 from pipeline.pose.layouts import COCO_17
+from pipeline.synthetic import pose_scenes as synthetic
 
 INPUT_SIZE = (192, 256)  # (w, h), mmpose's usual top-down input
 FRAME_SIZE = (240, 320)  # (w, h)

@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from models.pose_cards import get_detector_model, get_pose_model
+from pipeline.errors import PoseError
 from pipeline.markers import KEYPOINTS
 from pipeline.pose.blazepose import BlazePoseConfig, BlazePoseEstimator
-from pipeline.pose.errors import PoseError
+from pipeline.pose.cards import get_detector_model, get_pose_model
 from pipeline.pose.topdown import PoseConfig, TopDownPoseEstimator
 from tests.demo_videos import demo_frames
 

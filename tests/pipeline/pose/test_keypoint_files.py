@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.pose.errors import KeypointFileError, UnknownLayoutError
+from pipeline.errors import KeypointFileError, UnknownLayoutError
 from pipeline.pose.keypoint_files import (
     inspect_keypoints_npz,
     read_keypoints_npz,

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.pose.errors import KeypointFileError
+from pipeline.errors import KeypointFileError
 from pipeline.pose.keypoint_files import read_openpose_json
 from pipeline.pose.keypoint_zip import ZipLimits, inspect_openpose_zip, read_openpose_zip
 from pipeline.pose.layouts import HALPE_26

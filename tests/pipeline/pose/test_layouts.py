@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 
-from pipeline.errors import InputShapeError
+from pipeline.errors import InputShapeError, NoFootKeypointsError, UnknownLayoutError
 from pipeline.markers import KEYPOINTS
-from pipeline.pose.errors import NoFootKeypointsError, UnknownLayoutError
 from pipeline.pose.layouts import (
     BLAZEPOSE_33,
     BODY_25,

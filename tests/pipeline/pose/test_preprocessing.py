@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from pipeline.errors import InputShapeError
-from pipeline.pose.errors import FrameError
+from pipeline.errors import FrameError, InputShapeError
 from pipeline.pose.preprocessing import (
     LETTERBOX_PAD,
     apply_affine,
@@ -15,7 +14,7 @@ from pipeline.pose.preprocessing import (
     normalize,
     warp_crops,
 )
-from pipeline.pose.synthetic import render_disks
+from pipeline.synthetic.pose_scenes import render_disks
 
 INPUT = (192, 256)
 

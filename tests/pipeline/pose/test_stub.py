@@ -6,13 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.errors import FrameError
 from pipeline.markers import KEYPOINTS
-from pipeline.pose.errors import FrameError
 from pipeline.pose.keypoint_files import read_keypoints_npz, write_keypoints_npz
 from pipeline.pose.layouts import BODY_25
 from pipeline.pose.result import PoseEstimator, PoseResult
 from pipeline.pose.stub import BODY25_INDEX, StubConfig, StubDetector, detect_disks
-from pipeline.render import (
+from pipeline.sync.velocity import SyncConfig, synchronize
+from pipeline.synthetic.render import (
     RenderConfig,
     background_image,
     disk_overlaps,
@@ -23,9 +24,8 @@ from pipeline.render import (
     truth_indices,
     write_video,
 )
-from pipeline.rig import virtual_rig
-from pipeline.sync import SyncConfig, synchronize
-from pipeline.synthetic import synthesize_trial
+from pipeline.synthetic.rig import virtual_rig
+from pipeline.synthetic.trials import synthesize_trial
 
 SIZE = (320, 180)
 
@@ -91,7 +91,7 @@ def test_the_offset_shift_is_what_aligns_detections(walk_session) -> None:
 
 
 def test_sync_finds_the_true_offset_from_detections(tmp_path: Path) -> None:
-    # A squat (pipeline.sync's speed signal is unreliable on walks seen from +-45 deg) at
+    # A squat (pipeline.sync.velocity's speed signal is unreliable on walks seen from +-45 deg) at
     # 640x360 (at 320x180 a slow squat moves < 0.5 px a frame: detection noise dominates).
     trial = synthesize_trial("squat", 2, duration_s=2.0)
     rig = virtual_rig(2, resolution=(640, 360))

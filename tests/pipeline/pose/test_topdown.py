@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from models.pose_cards import PoseModelCard, add_detector_model
-from pipeline.pose import synthetic
-from pipeline.pose.errors import FrameError, PoseModelError
+from pipeline.errors import FrameError, PoseModelError
+from pipeline.pose.cards import PoseModelCard, add_detector_model
 from pipeline.pose.layouts import COCO_17
 from pipeline.pose.topdown import PoseConfig, TopDownPoseEstimator
+from pipeline.synthetic import pose_scenes as synthetic
 
 Register = Callable[..., PoseModelCard]
 Scenes = tuple[list[np.ndarray], np.ndarray]

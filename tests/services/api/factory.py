@@ -18,9 +18,9 @@ from httpx import Response
 
 from pipeline.camera import Camera, cameras_to_dict
 from services.db import accounts, capture
+from services.db.engine import session_scope
 from services.db.enums import TrialStatus, UploadKind
-from services.db.models import Trial
-from services.db.session import session_scope
+from services.db.tables import Trial
 
 API = "/api/v1"
 CAMERAS = ("cam0", "cam1")

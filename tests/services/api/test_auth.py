@@ -6,7 +6,7 @@ from fastapi.testclient import TestClient
 
 from services.api.app import create_app
 from services.db import accounts
-from services.db.session import session_scope
+from services.db.engine import session_scope
 from services.settings import Settings
 from tests.services.api.factory import API, Account, Api
 

@@ -2,9 +2,9 @@ from __future__ import annotations
 
 from services.api.dispatch import RecordingDispatcher
 from services.db import capture, runs
+from services.db.engine import session_scope
 from services.db.enums import StepName, StepStatus, TrialStatus
-from services.db.models import Run, Trial
-from services.db.session import session_scope
+from services.db.tables import Run, Trial
 from tests.services.api.factory import API, Account, Api
 
 

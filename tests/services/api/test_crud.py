@@ -3,9 +3,9 @@ from __future__ import annotations
 from datetime import UTC, datetime, timedelta
 
 from services.db import capture
+from services.db.engine import session_scope
 from services.db.enums import TrialStatus
-from services.db.models import Trial
-from services.db.session import session_scope
+from services.db.tables import Trial
 from tests.services.api.factory import API, Account, Api, calibration_doc
 
 

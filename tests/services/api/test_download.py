@@ -5,9 +5,9 @@ import json
 import zipfile
 
 from services.db import artifacts
+from services.db.engine import session_scope
 from services.db.enums import ArtifactKind, StepName
-from services.db.models import Trial
-from services.db.session import session_scope
+from services.db.tables import Trial
 from services.storage import LocalArtifactStore, artifact_key
 from tests.services.api.factory import API, Account, Api
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from services.db import capture
+from services.db.engine import session_scope
 from services.db.enums import UploadKind
-from services.db.models import Trial
-from services.db.session import session_scope
+from services.db.tables import Trial
 from services.path_redaction import redact_paths, redact_tree
 from services.settings import Settings
 from tests.services.api.factory import API, Account, Api

@@ -14,8 +14,8 @@ from services.api.errors import ApiError
 from services.api.responses import commit_response
 from services.api.schemas.sessions import SessionPublic
 from services.db import capture
-from services.db.models import CaptureSession
-from services.db.session import session_scope
+from services.db.engine import session_scope
+from services.db.tables import CaptureSession
 from tests.services.api.factory import API, Account, Api, calibration_doc
 
 

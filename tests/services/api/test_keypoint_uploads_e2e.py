@@ -19,9 +19,9 @@ from pipeline.markers import KEYPOINTS
 from pipeline.pose.keypoint_files import write_keypoints_npz
 from pipeline.pose.layouts import HALPE_26
 from pipeline.pose.result import PoseResult
-from pipeline.synthetic import synthesize_trial
-from pipeline.synthetic_views import fixed_pair, keypoints_2d
-from services.db.session import session_scope
+from pipeline.synthetic.trials import synthesize_trial
+from pipeline.synthetic.views import fixed_pair, keypoints_2d
+from services.db.engine import session_scope
 from services.storage import LocalArtifactStore
 from services.worker.context import load_run_context
 from tests.services.api.factory import API, Account, Api

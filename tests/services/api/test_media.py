@@ -21,9 +21,9 @@ from pipeline.pose.stub import BODY25_INDEX
 from services.api import playable_video
 from services.api.playable_video import fourcc
 from services.db import artifacts
+from services.db.engine import session_scope
 from services.db.enums import ArtifactKind, StepName
-from services.db.models import Trial
-from services.db.session import session_scope
+from services.db.tables import Trial
 from services.settings import Settings
 from services.storage import LocalArtifactStore, artifact_key
 from tests.services.api.factory import API, Account, Api, video_bytes

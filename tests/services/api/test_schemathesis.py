@@ -21,8 +21,8 @@ from schemathesis.generation import GenerationMode
 from services.api.app import create_app
 from services.api.dispatch import RecordingDispatcher
 from services.db import accounts
+from services.db.engine import session_scope
 from services.db.migrate import upgrade_head
-from services.db.session import session_scope
 from services.settings import Settings
 
 SEED = 20261217

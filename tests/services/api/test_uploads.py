@@ -8,8 +8,8 @@ from pathlib import Path
 
 from sqlalchemy import select
 
-from services.db.models import Trial, Upload
-from services.db.session import session_scope
+from services.db.engine import session_scope
+from services.db.tables import Trial, Upload
 from services.storage import LocalArtifactStore
 from tests.services.api.conftest import MAX_UPLOAD_BYTES
 from tests.services.api.factory import (

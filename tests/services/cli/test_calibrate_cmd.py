@@ -11,7 +11,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from pipeline.calibration import board_points_m
+from pipeline.calibration.checkerboard import board_points_m
 from pipeline.camera import Camera, load_cameras, save_cameras
 from services.cli.calibrate_cmd import calibrate_app
 from tests.pipeline.sample_data import demo_file

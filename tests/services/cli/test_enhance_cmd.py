@@ -5,7 +5,7 @@ from typer.testing import CliRunner
 
 from pipeline.io.trc import read_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS
-from pipeline.synthetic import synthesize_trial, write_trial
+from pipeline.synthetic.trials import synthesize_trial, write_trial
 from services.cli.main import app
 
 

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from models.pose_cards import IMAGENET_MEAN, IMAGENET_STD, get_pose_model
-from pipeline.pose import synthetic
+from pipeline.pose.cards import IMAGENET_MEAN, IMAGENET_STD, get_pose_model
 from pipeline.pose.layouts import COCO_WHOLEBODY_133, HALPE_26
 from pipeline.pose.topdown import TopDownPoseEstimator
+from pipeline.synthetic import pose_scenes as synthetic
 from services.cli.main import app
 
 

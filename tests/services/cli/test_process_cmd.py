@@ -5,7 +5,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pipeline.enhancer import DEFAULT_ENHANCER
-from pipeline.synthetic_session import SessionConfig, write_session
+from pipeline.synthetic.sessions import SessionConfig, write_session
 from services.cli.main import app
 
 

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from pipeline.io.trc import read_trc
 from pipeline.markers import KEYPOINTS
-from pipeline.motions import MOTIONS
+from pipeline.synthetic.motions import MOTIONS
 from services.cli.synth_cmd import synth_app
 
 runner = CliRunner()

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from services.cli.users_cmd import tokens_app, users_app
 from services.db import accounts
-from services.db.session import dispose_engines, session_scope
+from services.db.engine import dispose_engines, session_scope
 from services.settings import get_settings
 
 

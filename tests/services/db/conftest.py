@@ -11,9 +11,9 @@ import pytest
 from sqlalchemy.orm import Session
 
 from services.db.accounts import create_user
+from services.db.engine import make_engine
 from services.db.migrate import upgrade_head
-from services.db.models import User
-from services.db.session import make_engine
+from services.db.tables import User
 from tests.scratch_db import Backend, scratch_database
 
 BACKENDS = [

@@ -17,7 +17,7 @@ from services.db.accounts import (
     revoke_token,
 )
 from services.db.errors import ConflictError, FieldValidationError
-from services.db.models import ApiToken, User
+from services.db.tables import ApiToken, User
 
 
 def test_issued_token_authenticates_and_is_stored_only_as_hash(db: Session) -> None:

@@ -6,9 +6,9 @@ from sqlalchemy.orm import Session
 from services.db.artifacts import list_artifacts, upsert_artifact
 from services.db.capture import create_session, create_trial
 from services.db.enums import ArtifactKind, StepName, TrialKind
-from services.db.models import Artifact, User
 from services.db.runs import create_run
 from services.db.subjects import create_subject
+from services.db.tables import Artifact, User
 
 
 def _run_id(db: Session, owner: User) -> int:

@@ -5,9 +5,9 @@ from sqlalchemy.orm import Session
 from services.db.batches import batch_status_counts, create_batch, get_owned_batch, list_batches
 from services.db.capture import create_session, create_trial
 from services.db.enums import RunStatus, TrialKind
-from services.db.models import User
 from services.db.runs import create_run, finish_run, start_run
 from services.db.subjects import create_subject
+from services.db.tables import User
 
 
 def test_counts_by_status_come_from_the_runs(db: Session, owner: User, stranger: User) -> None:

@@ -21,8 +21,8 @@ from services.db.capture import (
 )
 from services.db.enums import TrialKind, TrialStatus, UploadKind
 from services.db.errors import FieldValidationError, IllegalTransitionError, NotFoundError
-from services.db.models import CaptureSession, Subject, Trial, Upload, User
 from services.db.subjects import create_subject
+from services.db.tables import CaptureSession, Subject, Trial, Upload, User
 
 SHA = "ab" * 32
 

@@ -6,7 +6,6 @@ from sqlalchemy.orm import Session
 from services.db.capture import create_session, create_trial
 from services.db.enums import RunStatus, StepName, StepStatus, TrialKind
 from services.db.errors import FieldValidationError, IllegalTransitionError, NotFoundError
-from services.db.models import Run, Trial, User
 from services.db.runs import (
     create_run,
     finish_run,
@@ -18,6 +17,7 @@ from services.db.runs import (
     update_step,
 )
 from services.db.subjects import create_subject
+from services.db.tables import Run, Trial, User
 
 SETTINGS = {"filtering": {"cutoff_hz": 6.0, "order": 4}, "sync": {"max_lag_s": 2.0}}
 MODELS = {"pose": "rtmpose-m/1.0", "enhancer": "opencap-v0.3/0.3"}

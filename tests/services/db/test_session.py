@@ -4,7 +4,7 @@ import pytest
 from sqlalchemy import select, text
 
 from services.db.accounts import create_user, get_user_by_email
-from services.db.session import (
+from services.db.engine import (
     dispose_engines,
     get_engine,
     make_engine,

@@ -7,8 +7,8 @@ from sqlalchemy.orm import Session
 
 from services.db.enums import Sex
 from services.db.errors import FieldValidationError
-from services.db.models import User
 from services.db.subjects import create_subject, get_owned_subject, list_subjects, update_subject
+from services.db.tables import User
 
 
 def _subject(db: Session, owner: User, **overrides):

@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
+from services.db.engine import session_scope
 from services.db.enums import RunStatus
 from services.db.migrate import upgrade_head
-from services.db.models import Artifact, Run
-from services.db.session import session_scope
+from services.db.tables import Artifact, Run
 from services.settings import Settings
 from services.storage import LocalArtifactStore
 from services.worker.dispatch import CeleryDispatcher

@@ -1,6 +1,6 @@
 """Synthetic capture sessions put straight into the data layer and the artifact store.
 
-Two cameras see `pipeline.synthetic` keypoints, as `pipeline.synthetic_views` projects them
+Two cameras see `pipeline.synthetic.trials` keypoints, as `pipeline.synthetic.views` projects them
 (body-25 layout, with a right-arm raise at the start to synchronize on).
 """
 
@@ -14,12 +14,12 @@ from pathlib import Path
 
 from pipeline.camera import Camera, cameras_to_dict
 from pipeline.enhancer import DEFAULT_ENHANCER
-from pipeline.synthetic import SyntheticTrial, synthesize_trial
-from pipeline.synthetic_views import fixed_pair, write_keypoint_upload
+from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
+from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
 from services.db import accounts, capture, runs, subjects
+from services.db.engine import session_scope
 from services.db.enums import StepName, TrialKind, TrialStatus, UploadKind
-from services.db.models import Trial
-from services.db.session import session_scope
+from services.db.tables import Trial
 from services.storage import LocalArtifactStore, upload_key
 
 SEED = 3

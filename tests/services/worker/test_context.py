@@ -13,10 +13,10 @@ import pytest
 from pipeline.errors import PipelineError
 from services.api.dispatch import DispatchError
 from services.db import capture
+from services.db.engine import session_scope
 from services.db.enums import TrialKind
 from services.db.migrate import upgrade_head
-from services.db.models import CaptureSession, Upload
-from services.db.session import session_scope
+from services.db.tables import CaptureSession, Upload
 from services.settings import Settings
 from services.storage import LocalArtifactStore, run_prefix
 from services.worker.context import load_run_context

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
+from services.db.engine import session_scope
 from services.db.enums import RunStatus, StepName, StepStatus, TrialKind
-from services.db.models import Run, RunStep, Trial
-from services.db.session import session_scope
+from services.db.tables import Run, RunStep, Trial
 from tests.scratch_db import scratch_database
 from tests.services.worker import scene
 from tests.services.worker.conftest import (

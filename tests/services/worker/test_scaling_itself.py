@@ -1,5 +1,5 @@
 """A session with no static trial through the worker: each dynamic run scales the model on
-its own stillest window (pipeline.scaling_source), and a subject with no height has it
+its own stillest window (pipeline.opensim.scaling_source), and a subject with no height has it
 estimated from the keypoints."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from sqlalchemy import select
 
 from pipeline.io.mot import read_mot
 from pipeline.metrics import kinematic_error
+from services.db.engine import session_scope
 from services.db.enums import ArtifactKind, RunStatus, StepName, StepStatus, TrialKind
-from services.db.models import Run, RunStep
-from services.db.session import session_scope
+from services.db.tables import Run, RunStep
 from tests.services.worker import scene
 from tests.services.worker.conftest import Stack, artifact_rows, wait_runs
 

@@ -10,6 +10,7 @@ from sqlalchemy import select, update
 from pipeline.io.mot import read_mot
 from pipeline.metrics import kinematic_error
 from services.db import runs
+from services.db.engine import session_scope
 from services.db.enums import (
     ArtifactKind,
     RunStatus,
@@ -18,8 +19,7 @@ from services.db.enums import (
     TrialKind,
     TrialStatus,
 )
-from services.db.models import Artifact, Run, RunStep, Trial, Upload
-from services.db.session import session_scope
+from services.db.tables import Artifact, Run, RunStep, Trial, Upload
 from tests.services.worker import scene
 from tests.services.worker.conftest import Stack, artifact_rows, wait_for, wait_runs
 

@@ -1,0 +1,117 @@
+"""Chunked, parallel IK: chunk layout, and the stitched result against one serial solve."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.io.mot import read_mot
+from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, TRANSLATIONAL_DOFS
+from pipeline.opensim.ik_chunks import ChunkConfig, chunk_spans, run_ik_chunked
+from pipeline.opensim.kinematics import IKConfig, run_ik
+from pipeline.opensim.setup import (
+    add_markers,
+    load_model,
+    marker_positions,
+    markerset_files,
+    scale_uniformly,
+)
+from pipeline.trajectories import Coordinates, MarkerTrajectories
+
+
+@pytest.mark.parametrize(
+    ("n", "workers"), [(100, 2), (121, 2), (1000, 4), (37, 3), (500, 16), (100, 1)]
+)
+def test_chunks_tile_the_trial_and_balance_the_work(n: int, workers: int) -> None:
+    cfg = ChunkConfig(overlap_frames=10, min_chunk_frames=20)
+    spans = chunk_spans(n, workers, cfg)
+    assert spans[0][:2] == (0, 0) and spans[-1][2] == n
+    for (_, _, stop), (solve, keep, _) in zip(spans, spans[1:], strict=False):
+        assert keep == stop  # kept ranges tile [0, n)
+        assert solve == keep - cfg.overlap_frames  # warm-up frames before each later chunk
+    kept = [stop - keep for _, keep, stop in spans]
+    assert min(kept) >= cfg.min_chunk_frames or len(spans) == 1
+    solved = [stop - solve for solve, _, stop in spans]
+    assert max(solved) - min(solved) <= 2  # every process solves about as many frames
+    assert len(spans) <= workers
+
+
+def test_a_short_trial_is_one_chunk() -> None:
+    assert chunk_spans(30, 2) == [(0, 0, 30)]
+    with pytest.raises(ValueError, match="ik_workers must be 1 or more"):
+        chunk_spans(100, 0)
+
+
+def _walk(n: int, rate_hz: float = 60.0) -> Coordinates:
+    t = np.arange(n) / rate_hz
+    s, c = np.sin(2 * np.pi * t), np.cos(2 * np.pi * t)
+    curves = {
+        "pelvis_tilt": 3 * s,
+        "pelvis_rotation": 8 * s,
+        "pelvis_tx": 1.2 * t,
+        "pelvis_ty": 1.0 + 0.02 * c,
+        "hip_flexion_r": 10 + 25 * s,
+        "knee_angle_r": 30 + 25 * c,
+        "ankle_angle_r": 10 * s,
+        "hip_flexion_l": 10 - 25 * s,
+        "knee_angle_l": 30 - 25 * c,
+        "L5_S1_axial_rotation": 6 * c,
+        "arm_flex_r": -20 * s,
+        "arm_add_r": -60 + 5 * c,
+        "elbow_flex_r": 40 + 20 * s,
+        "arm_flex_l": 20 * s,
+        "arm_add_l": -60 - 5 * c,
+    }
+    return Coordinates(tuple(curves), np.stack(list(curves.values()), axis=1), t)
+
+
+@pytest.mark.slow
+def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
+    lstm, body25 = markerset_files("lstm"), markerset_files("body25")
+    model = scale_uniformly(add_markers(load_model(lstm.model), lstm.markers, body25.markers), 1.05)
+    model_path = tmp_path / "model.osim"
+    model.printToXML(str(model_path))
+    truth = _walk(150)
+    names = ANATOMICAL_MARKERS + tuple("CHip" if k == ROOT else k for k in KEYPOINTS)
+    marked = scale_uniformly(
+        add_markers(load_model(lstm.model), lstm.markers, body25.markers), 1.05
+    )
+    traj = marker_positions(marked, truth, names, 60.0)
+    pos = traj.positions + np.random.default_rng(1).normal(0, 0.004, traj.positions.shape)
+    pos[70:75, :10] = np.nan  # a gap across the chunk boundary
+    trial = MarkerTrajectories(ANATOMICAL_MARKERS + KEYPOINTS, pos, 60.0, traj.times)
+    # The default accuracy converges; at the setups' 1e-5 the solver stops early in the arms'
+    # flat directions and the result depends on the frame IK started from
+    # (pipeline.opensim.ik_chunks).
+    cfg = IKConfig(opensim_log_level="error")
+    assert cfg.accuracy <= 1e-7
+
+    serial = run_ik(model_path, trial, tmp_path / "serial", name="walk", config=cfg)
+    chunked = run_ik_chunked(
+        model_path, trial, tmp_path / "chunked", name="walk", config=cfg, workers=3
+    )
+    res = chunked.result
+    assert len(chunked.spans) == 3
+    assert res.coordinates.names == serial.coordinates.names
+    np.testing.assert_allclose(res.coordinates.times, serial.coordinates.times, atol=1e-6)
+    diff = np.abs(res.coordinates.values - serial.coordinates.values).max(axis=0)
+    per_dof = dict(zip(res.coordinates.names, diff, strict=True))
+    rot = {n: d for n, d in per_dof.items() if n not in TRANSLATIONAL_DOFS}
+    assert max(rot.values()) < 0.05, {n: round(d, 4) for n, d in rot.items() if d >= 0.05}
+    assert max(per_dof[n] for n in TRANSLATIONAL_DOFS) < 0.05e-3  # metres
+    assert chunked.stitch_max_deg < 0.05
+    np.testing.assert_allclose(res.marker_rms_m, serial.marker_rms_m, atol=1e-5)
+    # the same files as a serial solve, and no chunk work left behind
+    on_disk = read_mot(res.mot_path)
+    np.testing.assert_allclose(on_disk.values, res.coordinates.values, atol=1e-6)
+    errors = np.loadtxt(res.marker_errors_path, skiprows=7)
+    assert errors.shape == (150, 4)
+    np.testing.assert_array_equal(
+        errors[:, 3], np.loadtxt(serial.marker_errors_path, skiprows=7)[:, 3]
+    )
+    assert sorted(p.name for p in (tmp_path / "chunked").iterdir()) == sorted(
+        p.name for p in (tmp_path / "serial").iterdir()
+    )
+    assert res.log_path.read_text().count("--- chunk") == 3
