@@ -10,6 +10,7 @@ from rich.console import Console
 
 from pipeline.enhancer import DEFAULT_ENHANCER
 from services.cli.bench_faults_cmd import faults as bench_faults
+from services.cli.bench_real_cmd import real as bench_real
 from services.cli.bench_service_cmd import service as bench_service
 from services.cli.bench_speed_cmd import speed as bench_speed
 from services.cli.errors import friendly
@@ -124,3 +125,4 @@ def consistency(
 
 
 bench_app.command("speed")(bench_speed)
+bench_app.command("real")(bench_real)

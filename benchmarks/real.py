@@ -1,0 +1,176 @@
+"""`markerflow bench real`: the real Pose2Sim sample, from its videos, per enhancer.
+
+The sample (`markerflow sample pose2sim-demo`: four hardware-synced 1080x1920 videos, 60 fps,
+100 frames, Qualisys calibration, no static trial) goes through ``process`` on the whole rig
+and on every camera pair (:mod:`benchmarks.consistency`), once per enhancer. The pose model runs
+once, on the first enhancer's whole-rig run; every later run reads those 2D keypoints, since
+they do not depend on the enhancer or on the other cameras.
+
+Reported, with no ground truth (there is none for a real recording):
+
+* ``pose.{CAM}``: the pose step's frames per second, the fraction of frames with a detected
+  person, and the mean keypoint confidence on those frames;
+* ``reprojection_px``: the whole rig's reprojection error (mean, p95), and per camera;
+* ``pairs.{CAMS}.rmse_vs_all_deg``: each pair's mean RMSE over the 12 lower-body DOFs against
+  the whole rig; ``disjoint.{A/B}.rmse_deg``: two pairs that share no camera, against each other;
+* ``seconds``: per step of the whole-rig run;
+* ``enhancers.{NAME}``: the same pairs/disjoint/seconds per enhancer, and ``real`` (issue
+  "enhancer"): ``pairs_mean_rmse_deg`` and ``vs_v03_deg`` (the whole-rig kinematics against
+  v0.3's). The top-level ``pairs``/``disjoint``/``seconds`` are the default enhancer's.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.consistency import (
+    ConsistencyConfig,
+    _kinematics_on_clock,
+    label,
+    rmse_deg,
+)
+from benchmarks.consistency import run as run_consistency
+from pipeline.io.atomic import write_json_atomic
+from pipeline.pose.keypoint_files import read_keypoints_npz
+from pipeline.session import load_session
+
+V03 = "opencap-v0.3"
+RIG_POSE = "rig-pose-session"
+
+
+def _rig_dir(workdir: Path, cameras: Sequence[str]) -> Path:
+    return workdir / label(cameras).replace("+", "_")
+
+
+def _pose_stats(rig: Path, trial: str, report: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    stats: dict[str, dict[str, Any]] = {}
+    for name, step in report["steps"].items():
+        if not name.startswith("pose:"):
+            continue
+        camera = name.removeprefix("pose:")
+        pose = read_keypoints_npz(rig / trial / "pose" / f"{camera}.npz")
+        conf = np.nan_to_num(np.asarray(pose.keypoints)[..., 2])
+        detected = conf.max(axis=-1) > 0
+        seconds = float(report["seconds"][name])
+        stats[camera] = {
+            "frames": int(conf.shape[0]),
+            "fps": conf.shape[0] / seconds if seconds > 0 else None,
+            "detected_fraction": float(detected.mean()) if detected.size else 0.0,
+            "mean_confidence": float(conf[detected].mean()) if detected.any() else None,
+            "layout": step.get("layout"),
+            "source": step.get("source"),
+        }
+    return stats
+
+
+def _per_enhancer(result: dict[str, Any], report: dict[str, Any]) -> dict[str, Any]:
+    pairs = {k: {"rmse_vs_all_deg": v["rmse_vs_all_deg"]} for k, v in result["pairs"].items()}
+    means = [v["rmse_vs_all_deg"] for v in pairs.values() if v["rmse_vs_all_deg"] is not None]
+    return {
+        "pairs": pairs,
+        "pairs_mean_rmse_deg": float(np.mean(means)) if means else None,
+        "pairs_max_rmse_deg": float(np.max(means)) if means else None,
+        "disjoint": {k: {"rmse_deg": v["rmse_deg"]} for k, v in result["disjoint"].items()},
+        "seconds": report["seconds"],
+        "status": report["status"],
+        "error": report.get("error"),
+    }
+
+
+def run(
+    session_dir: Path,
+    workdir: Path,
+    enhancers: Sequence[str],
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Every enhancer in ``enhancers`` (the first is the default, whose numbers are on top)."""
+    session = load_session(session_dir)
+    cameras = session.camera_names
+    trial = next(t.name for t in session.trials if t.kind == "dynamic")
+    source = Path(session_dir)
+    out: dict[str, Any] = {"session": str(session_dir), "cameras": list(cameras), "trial": trial}
+    rigs: dict[str, tuple[Path, dict[str, Any]]] = {}
+    for i, name in enumerate(enhancers):
+        work = workdir / name
+        result = run_consistency(
+            source,
+            work,
+            bench=ConsistencyConfig(sizes=(2,), enhancer=name),
+            progress=None if progress is None else (lambda s, n=name: progress(f"{n}: {s}")),
+        )
+        rig = _rig_dir(work, cameras)
+        report = json.loads((rig / trial / "report.json").read_text())
+        rigs[name] = (rig, report)
+        if i == 0:
+            tri = report["steps"].get("triangulation", {})
+            out.update(
+                default_enhancer=name,
+                pose=_pose_stats(rig, trial, report),
+                reprojection_px={
+                    **(tri.get("reprojection_px") or {}),
+                    "per_camera": tri.get("per_camera"),
+                },
+                sync_method=tri.get("sync_method"),
+                subject_height=report["steps"].get("enhancement", {}).get("subject_height"),
+            )
+            if (work / RIG_POSE / "session.json").is_file():
+                source = work / RIG_POSE  # later enhancers reuse these 2D keypoints
+        out.setdefault("enhancers", {})[name] = _per_enhancer(result, report)
+    default = out["enhancers"][enhancers[0]]
+    out.update(pairs=default["pairs"], disjoint=default["disjoint"], seconds=default["seconds"])
+    _against_v03(out, rigs, trial)
+    return out
+
+
+def _against_v03(out: dict[str, Any], rigs: dict[str, tuple[Path, dict]], trial: str) -> None:
+    """Each enhancer's whole-rig kinematics against v0.3's (same keypoints, same clock)."""
+    if V03 not in rigs:
+        return
+    clocks = {}
+    for name, (rig, report) in rigs.items():
+        if report["status"] == "done":
+            clocks[name] = _kinematics_on_clock(rig.parent / rig.name, trial, report, {})
+    for name, entry in out["enhancers"].items():
+        vs = rmse_deg(clocks[name], clocks[V03]) if name in clocks and V03 in clocks else None
+        entry["real"] = {
+            "pairs_mean_rmse_deg": entry["pairs_mean_rmse_deg"],
+            "vs_v03_deg": None if vs is None else vs["mean"],
+        }
+
+
+def summary(result: dict[str, Any]) -> str:
+    """Markdown tables: pose per camera, then pairs and disjoint splits per enhancer."""
+    lines = ["| camera | pose fps | detected | mean confidence |", "|---|---|---|---|"]
+    for cam, s in result["pose"].items():
+        fps = "" if s["fps"] is None else f"{s['fps']:.1f}"
+        conf = "" if s["mean_confidence"] is None else f"{s['mean_confidence']:.2f}"
+        lines.append(f"| {cam} | {fps} | {s['detected_fraction']:.2f} | {conf} |")
+    rp = result["reprojection_px"]
+    lines += ["", f"reprojection px: mean {_fmt(rp.get('mean'))}, p95 {_fmt(rp.get('p95'))}", ""]
+    names = list(result["enhancers"])
+    lines += ["| RMSE (deg) | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    first = result["enhancers"][names[0]]
+    for pair in first["pairs"]:
+        cells = [_fmt(result["enhancers"][n]["pairs"][pair]["rmse_vs_all_deg"]) for n in names]
+        lines.append(f"| pair {pair} vs all | " + " | ".join(cells) + " |")
+    for split in first["disjoint"]:
+        cells = [_fmt(result["enhancers"][n]["disjoint"][split]["rmse_deg"]) for n in names]
+        lines.append(f"| disjoint {split} | " + " | ".join(cells) + " |")
+    means = [_fmt(result["enhancers"][n]["pairs_mean_rmse_deg"]) for n in names]
+    lines.append("| pairs, mean | " + " | ".join(means) + " |")
+    vs = [_fmt(result["enhancers"][n].get("real", {}).get("vs_v03_deg")) for n in names]
+    lines.append("| whole rig vs v0.3 | " + " | ".join(vs) + " |")
+    return "\n".join(lines)
+
+
+def _fmt(v: float | None) -> str:
+    return "" if v is None else f"{v:.1f}"
+
+
+def write_json(result: dict[str, Any], path: Path) -> None:
+    write_json_atomic(path, result)

@@ -1,0 +1,74 @@
+"""`markerflow bench real`: the real Pose2Sim sample from its videos, pairs vs the whole rig."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from pipeline.errors import ModelAssetError
+from services.cli.errors import friendly
+
+console = Console()
+
+
+def sample_session(into: Path) -> Path:
+    """The real sample as a markerflow session under ``into`` (built once)."""
+    from models.registry import load_registry
+    from services.cli.sample_cmd import DEMO_ENTRY, build_pose2sim_demo
+
+    entry = load_registry().get(DEMO_ENTRY)
+    problems = entry.verify()
+    if problems:
+        raise ModelAssetError(
+            f"the real sample is not installed ({'; '.join(problems)}); run "
+            "`markerflow models fetch` (it installs it from the pinned pose2sim wheel)"
+        )
+    root = into / "sample"
+    if not (root / "session.json").is_file():
+        build_pose2sim_demo(entry, root)
+    return root
+
+
+def enhancers_for(layout: str, wanted: str) -> list[str]:
+    """The layout's default enhancer first, then every other installed one (or ``wanted``)."""
+    from models.registry import load_registry
+    from pipeline.enhancer import default_enhancer
+
+    default = default_enhancer(layout)
+    if wanted:
+        names = [n.strip() for n in wanted.split(",") if n.strip()]
+        return sorted(names, key=lambda n: n != default)
+    others = [
+        e.name for e in load_registry().of_kind("enhancer") if e.name != default and not e.verify()
+    ]
+    return [default, *sorted(others)]
+
+
+@friendly
+def real(
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write results here.")] = None,
+    workdir: Annotated[
+        Path, typer.Option(help="The sample session and every run's outputs.")
+    ] = Path("bench-output/real"),
+    enhancers: Annotated[
+        str,
+        typer.Option(help="Comma-separated enhancers (default: the layout's default, then all)."),
+    ] = "",
+) -> None:
+    """The real Pose2Sim sample (`markerflow sample pose2sim-demo`) from its videos through the
+    registered pose model: pose per camera, reprojection, every camera pair and the disjoint
+    pairs against the whole rig, per step seconds, per enhancer."""
+    from benchmarks.real import run, summary, write_json
+    from pipeline.pose.cards import get_pose_model
+
+    session = sample_session(workdir)
+    names = enhancers_for(get_pose_model(None).layout, enhancers)
+    with console.status("bench real") as status:
+        result = run(session, workdir / "runs", names, progress=lambda s: status.update(s))
+    console.print(summary(result), markup=False, highlight=False, soft_wrap=True)
+    if json_path:
+        write_json(result, json_path)
+        console.print(f"wrote {json_path}")

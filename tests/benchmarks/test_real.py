@@ -1,0 +1,26 @@
+"""`bench real`'s assembly, on a small synthetic session (the real sample runs in CI through
+tests/e2e/test_real_demo.py; the benchmark itself takes minutes)."""
+
+import pytest
+
+from benchmarks.real import V03, run, summary
+from benchmarks.speed import synthetic_session
+
+
+@pytest.mark.slow
+def test_every_enhancer_reports_pairs_pose_and_its_distance_to_v03(tmp_path) -> None:
+    session = synthetic_session(tmp_path / "session")
+    result = run(session, tmp_path / "runs", [V03, "markerflow-lstm"])
+    assert result["default_enhancer"] == V03
+    assert set(result["enhancers"]) == {V03, "markerflow-lstm"}
+    for cam, stats in result["pose"].items():
+        assert stats["frames"] > 0 and stats["fps"] > 0, cam
+        assert 0.9 <= stats["detected_fraction"] <= 1.0
+    assert result["reprojection_px"]["mean"] is not None
+    assert result["pairs"] and all("rmse_vs_all_deg" in v for v in result["pairs"].values())
+    ours, v03 = result["enhancers"]["markerflow-lstm"], result["enhancers"][V03]
+    # v0.3 against itself is 0; another enhancer's kinematics differ from it, but not wildly.
+    assert v03["real"]["vs_v03_deg"] == 0.0
+    assert 0.0 < ours["real"]["vs_v03_deg"] < 15.0
+    assert {"triangulation", "enhancement", "ik"} <= set(result["seconds"])
+    assert "| pairs, mean |" in summary(result)
