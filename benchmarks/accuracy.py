@@ -20,7 +20,8 @@ import numpy as np
 
 from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
 from pipeline.metrics import kinematic_error
-from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.opensim.ik import run_ik
+from pipeline.opensim.scaling import scale_model
 from pipeline.synthetic.motions import MOTIONS
 from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories

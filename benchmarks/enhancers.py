@@ -29,7 +29,8 @@ from models.registry import load_registry
 from pipeline.enhancer import EnhancerConfig, enhance, load_enhancer
 from pipeline.errors import PipelineError
 from pipeline.metrics import kinematic_error
-from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.opensim.ik import run_ik
+from pipeline.opensim.scaling import scale_model
 from pipeline.synthetic.motions import MOTIONS
 from pipeline.synthetic.trials import Subject, SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories

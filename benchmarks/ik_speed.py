@@ -39,14 +39,10 @@ from pipeline.markers import (
     ROTATIONAL_DOFS,
     TRANSLATIONAL_DOFS,
 )
-from pipeline.opensim.kinematics import IKConfig, IKResult, run_ik, scale_model
-from pipeline.opensim.setup import (
-    add_markers,
-    load_model,
-    marker_positions,
-    markerset_files,
-    scale_uniformly,
-)
+from pipeline.opensim.ik import IKConfig, IKResult, run_ik
+from pipeline.opensim.model import add_markers, load_model, marker_positions, scale_uniformly
+from pipeline.opensim.scaling import scale_model
+from pipeline.opensim.setup import markerset_files
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 SCALE = 1.08

@@ -39,7 +39,7 @@ from typing import Any
 from pipeline.errors import StaticTrialError
 from pipeline.io.trc import read_trc
 from pipeline.opensim.ik_chunks import run_ik_chunked
-from pipeline.opensim.kinematics import scale_model
+from pipeline.opensim.scaling import scale_model
 from pipeline.process import (
     ProcessConfig,
     enhanced_frames_only,

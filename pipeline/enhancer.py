@@ -33,6 +33,7 @@ from pipeline.markers import (
     BODY_RESPONSES,
     ROOT_PAIR,
 )
+from pipeline.subject_limits import HEIGHT_RANGE_M, MASS_RANGE_KG
 from pipeline.trajectories import MarkerTrajectories
 
 log = logging.getLogger(__name__)
@@ -54,8 +55,6 @@ DEFAULT_ENHANCERS: Final[dict[str, str]] = {
 #: The default for markerflow's 20 keypoints whatever layout they came from (every layout in
 #: DEFAULT_ENHANCERS agrees today); runs store the enhancer they used.
 DEFAULT_ENHANCER: Final[str] = DEFAULT_ENHANCERS["body-25"]
-HEIGHT_RANGE_M = (0.5, 2.5)
-MASS_RANGE_KG = (10.0, 300.0)
 
 
 @dataclass(frozen=True)

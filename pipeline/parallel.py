@@ -22,7 +22,7 @@ _ONE_THREAD = {
 }
 #: "__main__" too, so a child does not import the entry point again (multiprocessing skips
 #: a main module the fork server already holds).
-_PRELOAD = ["__main__", "pipeline.opensim.kinematics", "pipeline.process"]
+_PRELOAD = ["__main__", "pipeline.opensim.scaling", "pipeline.process"]
 
 
 def default_workers() -> int:

@@ -27,7 +27,7 @@ from pipeline.io.atomic import atomic_path, write_json_atomic
 from pipeline.io.trc import read_trc, write_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS
 from pipeline.opensim.ik_chunks import run_ik_chunked
-from pipeline.opensim.kinematics import scale_model
+from pipeline.opensim.scaling import scale_model
 from pipeline.opensim.scaling_source import scaling_sources
 from pipeline.parallel import default_workers, process_pool, warm_up
 from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json, write_keypoints_npz

@@ -34,9 +34,9 @@ from typing import Any, Literal
 
 from pipeline.calibration.toml_import import load_calibration
 from pipeline.camera import Camera, cameras_from_dict
-from pipeline.enhancer import HEIGHT_RANGE_M, MASS_RANGE_KG
 from pipeline.errors import PipelineError, SessionError, UnknownLayoutError
 from pipeline.pose.layouts import get_layout
+from pipeline.subject_limits import HEIGHT_RANGE_M, MASS_RANGE_KG
 from pipeline.sync.velocity import SYNC_METHODS, SyncMethod
 
 SESSION_FORMAT = "markerflow-session"

@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.enhancer import HEIGHT_RANGE_M
 from pipeline.errors import HeightEstimateError
 from pipeline.io.atomic import write_json_atomic
+from pipeline.subject_limits import HEIGHT_RANGE_M
 from pipeline.trajectories import MarkerTrajectories
 
 #: Winter (2009): shoulder (acromion) height / stature.

@@ -17,7 +17,7 @@ import opensim
 
 from pipeline.errors import ModelAssetError
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, ROOT_PAIR
-from pipeline.opensim.setup import marker_positions
+from pipeline.opensim.model import marker_positions
 from pipeline.synthetic.motions import COORDINATES
 from pipeline.synthetic.trials import BMI_RANGE, GENERIC_HEIGHT_M, KEYPOINT_MARKERS, generic_model
 from pipeline.trajectories import Coordinates

@@ -9,12 +9,12 @@ frames (``stitch_max_deg``) and dropped. Chunks are sized so that every process 
 the same number of frames.
 
 How close the stitched result is to a serial solve depends on the solver converging: at the
-default accuracy (1e-7, pipeline.opensim.kinematics.IKConfig) they agree to ~0.004 deg on
+default accuracy (1e-7, pipeline.opensim.ik.IKConfig) they agree to ~0.004 deg on
 the Pose2Sim demo; at the setups' 1e-5 the solver stops early in the arms' flat directions, so a
 serial solve started one frame later wanders by degrees there (11.6 deg on the demo), as a chunk
 does.
 
-Files written to ``out_dir``, as :func:`pipeline.opensim.kinematics.run_ik` writes them:
+Files written to ``out_dir``, as :func:`pipeline.opensim.ik.run_ik` writes them:
 ``<name>.trc``, ``<name>.mot``, ``<name>_marker_errors.sto``, ``<name>_ik_setup.xml`` (chunk 0's)
 and ``<name>_ik.log`` (every chunk's log, one after the other). Chunk work files live in
 ``<name>_chunks/`` while it runs and are removed after.
@@ -33,7 +33,7 @@ import numpy as np
 from pipeline.io.mot import write_mot
 from pipeline.io.trc import write_trc
 from pipeline.markers import TRANSLATIONAL_DOFS
-from pipeline.opensim.kinematics import IKConfig, IKResult, run_ik, write_marker_errors
+from pipeline.opensim.ik import IKConfig, IKResult, run_ik, write_marker_errors
 from pipeline.parallel import check_workers, process_pool
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 

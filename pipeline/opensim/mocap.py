@@ -25,15 +25,19 @@ from models.registry import load_registry
 from pipeline.errors import InverseKinematicsError, MocapError, StaticTrialError
 from pipeline.io.mot import read_mot, write_mot
 from pipeline.io.trc import write_trc
+from pipeline.opensim.ik import (
+    configure_ik_tool,
+    full_coordinates,
+    marker_errors,
+    marker_locations_file,
+    run_ik_tool,
+)
+from pipeline.opensim.model import MODEL_FILE, MODEL_NAME, load_model, set_default_pose, trim_for_ik
 from pipeline.opensim.setup import (
     MarkerSetFiles,
-    load_model,
     marker_names,
     opensim_log,
-    read_marker_locations,
     run_scale_tool,
-    set_default_pose,
-    trim_for_ik,
     visible_markers,
 )
 from pipeline.trajectories import Coordinates, MarkerTrajectories
@@ -41,7 +45,6 @@ from pipeline.trajectories import Coordinates, MarkerTrajectories
 log = logging.getLogger(__name__)
 
 MARKERSET_DIR: Final[Path] = Path(__file__).resolve().parents[2] / "models" / "markersets"
-MODEL_NAME: Final[str] = "pose2sim-simple"
 _SIDES: Final[tuple[tuple[str, str], ...]] = (("R", "r"), ("L", "l"))
 #: Scaling of the CMU set: (measurement, marker pairs, bodies); ``{S}``/``{s}`` = side.
 CMU_MEASUREMENTS: Final[tuple[tuple[str, tuple[tuple[str, str], ...], tuple[str, ...]], ...]] = (
@@ -251,7 +254,7 @@ def scale(
 ) -> Path:
     """Scale the generic model on frames ``window`` and place the markers; the model path.
 
-    Two passes, as pipeline.opensim.kinematics.scale_model does: the ModelScaler measures marker
+    Two passes, as pipeline.opensim.scaling.scale_model does: the ModelScaler measures marker
     pairs on the model in its default pose (arms out in a T), so pairs across a joint (SHO-ELB)
     over-scale an arms-down subject; the second pass scales a generic model posed like the
     subject (IK of the window's mean pose on the first result).
@@ -260,7 +263,7 @@ def scale(
     markers_xml = markerset_path(config.markerset)
     names = sorted(marker_names(osim.MarkerSet(str(markers_xml))))
     setup = _scaling_setup(out_dir / "mocap_scale_setup_template.xml", names, _weights(config))
-    generic = entry.file("Model_Pose2Sim_simple.osim")
+    generic = entry.file(MODEL_FILE)
     files = MarkerSetFiles(config.markerset, generic, markers_xml, setup, setup)
     trc = write_trc(out_dir / "mocap_static.trc", traj)
     span = (float(traj.times[window[0]]), float(traj.times[window[1] - 1]))
@@ -309,16 +312,11 @@ def inverse_kinematics(
     per-frame RMS marker error (m)."""
     trc = write_trc(out_dir / f"{name}.trc", traj)
     raw_mot = out_dir / f"{name}.tmp.mot"
+    log_path = out_dir / f"{name}.log"
     weights = _weights(config)
-    with opensim_log(out_dir / f"{name}.log", config.opensim_log_level):
+    with opensim_log(log_path, config.opensim_log_level):
         model = load_model(model_path)
-        all_coords = [(c.getName(), c) for c in model.getCoordinateSet()]
-        defaults = {
-            n: float(
-                np.degrees(c.getDefaultValue()) if c.getMotionType() == 1 else c.getDefaultValue()
-            )
-            for n, c in all_coords
-        }
+        names = tuple(c.getName() for c in model.getCoordinateSet())
         present = {
             n
             for n, ok in zip(traj.names, np.isfinite(traj.positions).any(axis=(0, 2)), strict=True)
@@ -327,45 +325,23 @@ def inverse_kinematics(
         used = sorted(marker_names(model.getMarkerSet()) & present)
         if len(used) < 6:
             raise InverseKinematicsError(f"only {len(used)} marker(s) of the set have data")
-        trim_for_ik(model, used)
+        trim = trim_for_ik(model, used)
         tool = osim.InverseKinematicsTool()
         tasks = tool.getIKTaskSet()
-        for name in used:
+        for marker in used:
             task = osim.IKMarkerTask()
-            task.setName(name)
-            task.setWeight(weights.get(name, 1.0))
+            task.setName(marker)
+            task.setWeight(weights.get(marker, 1.0))
             task.setApply(True)
             tasks.cloneAndAppend(task)
-        tool.setName(name)
-        tool.setModel(model)
-        tool.set_marker_file(str(trc))
-        tool.set_time_range(0, float(traj.times[0]) - 1e-6)
-        tool.set_time_range(1, float(traj.times[-1]) + 1e-6)
-        tool.setResultsDir(str(out_dir))
-        tool.set_output_motion_file(str(raw_mot))
-        tool.set_accuracy(config.ik_accuracy)
-        tool.set_report_errors(False)
-        tool.set_report_marker_locations(True)
-        try:
-            ok = tool.run()
-        except RuntimeError as exc:
-            raise InverseKinematicsError(f"OpenSim IK failed on the mocap trial: {exc}") from exc
-        if not ok or not raw_mot.is_file():
-            raise InverseKinematicsError("OpenSim IK wrote no motion for the mocap trial")
-    raw = read_mot(raw_mot)
+        configure_ik_tool(tool, name, model, trc, traj.times, raw_mot, config.ik_accuracy)
+        run_ik_tool(tool, name, raw_mot, log_path)
+    coords = full_coordinates(read_mot(raw_mot), names, trim)
     raw_mot.unlink()
-    names = tuple(n for n, _ in all_coords)
-    values = np.stack(
-        [raw.column(n) if n in raw.names else np.full(raw.times.shape, defaults[n]) for n in names],
-        axis=1,
-    )
-    locations = out_dir / f"{name}_ik_model_marker_locations.sto"
-    model_pos = read_marker_locations(locations, used)
+    locations = marker_locations_file(raw_mot, name)
+    rms, _, _ = marker_errors(locations, traj.select(used))
     locations.unlink()
-    dist = np.linalg.norm(model_pos - traj.select(used).positions[: model_pos.shape[0]], axis=2)
-    with np.errstate(invalid="ignore"):
-        rms = np.sqrt(np.nanmean(dist**2, axis=1))
-    return Coordinates(names, values, raw.times), rms
+    return coords, rms
 
 
 def c3d_to_coordinates(

@@ -1,5 +1,6 @@
 """OpenSim plumbing for scaling and IK: which asset files a marker set uses, fitting a setup's
-tasks to the markers a trial really has, the trimmed IK model copy, and a per-call log file.
+tasks to the markers a trial really has, running the ScaleTool, reading the tools' outputs,
+and a per-call log file. The model itself (loading, trimming, poses) is pipeline.opensim.model.
 
 Everything that touches OpenSim's process-global logger runs under one lock (see
 :func:`opensim_log`), so concurrent threads serialize their OpenSim calls.
@@ -21,13 +22,11 @@ import numpy as np
 import opensim as osim
 
 from models.registry import load_registry
-from pipeline.errors import MarkerSetError, ModelAssetError, ScalingError
-from pipeline.trajectories import Coordinates, MarkerTrajectories
+from pipeline.errors import MarkerSetError, ScalingError
+from pipeline.opensim.model import MODEL_FILE, MODEL_NAME, load_model
+from pipeline.trajectories import MarkerTrajectories
 
 log = logging.getLogger(__name__)
-
-MODEL_NAME = "pose2sim-simple"
-_ROTATIONAL = 1  # opensim.Coordinate.Rotational
 
 
 @dataclass(frozen=True)
@@ -70,7 +69,7 @@ def markerset_files(name: str) -> MarkerSetFiles:
     entry = load_registry().get(MODEL_NAME)
     return MarkerSetFiles(
         name=name,
-        model=entry.file("Model_Pose2Sim_simple.osim"),
+        model=entry.file(MODEL_FILE),
         markers=entry.file(markers),
         scaling_setup=entry.file(scaling),
         ik_setup=entry.file(ik),
@@ -254,173 +253,6 @@ def run_scale_tool(
     if not out_model.is_file() or not out_factors.is_file():
         raise ScalingError("OpenSim scaling wrote no model")
     return dropped
-
-
-# --- models ----------------------------------------------------------------------------
-
-
-def load_model(path: Path | str) -> osim.Model:
-    try:
-        model = osim.Model(str(path))
-    except RuntimeError as exc:
-        raise ModelAssetError(f"cannot load the OpenSim model {path}: {exc}") from exc
-    model.finalizeConnections()
-    return model
-
-
-def add_markers(model: osim.Model, *marker_files: Path) -> osim.Model:
-    """Append the markers of each file, skipping names already on the model."""
-    markers = model.updMarkerSet()
-    for f in marker_files:
-        extra = osim.MarkerSet(str(f))
-        for i in range(extra.getSize()):
-            if not markers.contains(extra.get(i).getName()):
-                markers.cloneAndAppend(extra.get(i))
-    model.finalizeConnections()
-    return model
-
-
-def scale_uniformly(model: osim.Model, factor: float) -> osim.Model:
-    """Scale every body (and the markers on it) by ``factor``; mass distribution kept."""
-    state = model.initSystem()
-    scales = osim.ScaleSet()
-    for body in model.getBodySet():
-        scale = osim.Scale()
-        scale.setSegmentName(body.getName())
-        scale.setScaleFactors(osim.Vec3(factor))
-        scale.setApply(True)
-        scales.cloneAndAppend(scale)
-    model.scale(state, scales, True, -1.0)
-    return model
-
-
-def marker_positions(
-    model: osim.Model, coords: Coordinates, names: Iterable[str], rate_hz: float
-) -> MarkerTrajectories:
-    """Forward kinematics: ``(T, M, 3)`` ground positions of ``names`` for each frame of
-    ``coords`` (degrees/metres); coordinates not in ``coords`` keep their defaults."""
-    names = tuple(names)
-    state = model.initSystem()
-    cset = model.getCoordinateSet()
-    columns = [(cset.get(n), cset.get(n).getMotionType() == _ROTATIONAL) for n in coords.names]
-    markers = [model.getMarkerSet().get(n) for n in names]
-    out = np.empty((coords.values.shape[0], len(names), 3))
-    for t, row in enumerate(coords.values):
-        for (coord, rotational), v in zip(columns, row, strict=True):
-            coord.setValue(state, float(np.radians(v) if rotational else v), False)
-        model.realizePosition(state)
-        for k, marker in enumerate(markers):
-            out[t, k] = marker.getLocationInGround(state).to_numpy()
-    return MarkerTrajectories(names, out, rate_hz, coords.times.copy())
-
-
-@dataclass(frozen=True)
-class IKModelTrim:
-    """What :func:`trim_for_ik` took out; removed coordinates keep their defaults (mot units)."""
-
-    removed_bodies: tuple[str, ...]
-    removed_coordinates: tuple[tuple[str, float], ...]
-
-
-def trim_for_ik(
-    model: osim.Model, used_markers: Iterable[str], prune: bool = True, unclamp: bool = True
-) -> IKModelTrim:
-    """Make ``model`` (an in-memory copy) ready for fast, unbiased IK.
-
-    * With ``unclamp``, unclamp every coordinate: OpenSim's bounded solver biases even interior
-      solutions (0.6 deg on exact markers), and lying or rolling needs pelvis angles past 90 deg.
-    * With ``prune``: drop forces, contact and display geometry, and repeatedly remove leaf
-      bodies carrying no used marker (hands, head, toes for the LSTM set) with their joints;
-      they cannot change the marker cost, and fewer bodies and free coordinates make each
-      frame cheaper. Locking such coordinates instead is slower: locks are constraints.
-      Models with constraints are not pruned, since a constraint may reference a body.
-    """
-    if unclamp:
-        for coord in model.updCoordinateSet():
-            coord.set_clamped(False)
-    if not prune:
-        return IKModelTrim((), ())
-    model.updForceSet().clearAndDestroy()
-    model.updContactGeometrySet().clearAndDestroy()
-    for body in model.updBodySet():
-        body.updPropertyByName("attached_geometry").clear()
-    if model.getConstraintSet().getSize():
-        return IKModelTrim((), ())
-    markers = model.getMarkerSet()
-    keep = {_base(markers.get(n).getParentFrame()) for n in used_markers}
-    removed_bodies: list[str] = []
-    removed_coords: list[tuple[str, float]] = []
-    while True:
-        joints = model.getJointSet()
-        parents = {_base(joints.get(i).getParentFrame()) for i in range(joints.getSize())}
-        leaves = [
-            i
-            for i in range(joints.getSize())
-            if _base(joints.get(i).getChildFrame()) not in parents | keep
-        ]
-        if not leaves:
-            break
-        for i in reversed(leaves):
-            joint = model.getJointSet().get(i)
-            body = _base(joint.getChildFrame())
-            for k in range(joint.numCoordinates()):
-                c = joint.get_coordinates(k)
-                rotational = c.getMotionType() == _ROTATIONAL
-                value = c.getDefaultValue()
-                removed_coords.append(
-                    (c.getName(), float(np.degrees(value) if rotational else value))
-                )
-            _remove_markers_on(model, body)
-            model.updJointSet().remove(i)
-            model.updBodySet().remove(model.getBodySet().getIndex(body))
-            removed_bodies.append(body)
-        model.finalizeConnections()
-    return IKModelTrim(tuple(removed_bodies), tuple(removed_coords))
-
-
-def _base(frame: osim.Frame) -> str:
-    return frame.findBaseFrame().getName()
-
-
-def _remove_markers_on(model: osim.Model, body: str) -> None:
-    markers = model.updMarkerSet()
-    for k in reversed(range(markers.getSize())):
-        if _base(markers.get(k).getParentFrame()) == body:
-            markers.remove(k)
-
-
-def set_default_pose(model: osim.Model, pose: Coordinates | osim.Model) -> osim.Model:
-    """Set ``model``'s default coordinate values from the first frame of ``pose`` (deg/m), or
-    from another model's defaults."""
-    cset = model.updCoordinateSet()
-    if isinstance(pose, osim.Model):
-        for c in pose.getCoordinateSet():
-            if cset.contains(c.getName()):
-                cset.get(c.getName()).setDefaultValue(c.getDefaultValue())
-        return model
-    for name, value in zip(pose.names, pose.values[0], strict=True):
-        if cset.contains(name):
-            c = cset.get(name)
-            v = float(np.radians(value) if c.getMotionType() == _ROTATIONAL else value)
-            c.setDefaultValue(min(max(v, c.getRangeMin()), c.getRangeMax()))  # IK is unclamped
-    return model
-
-
-def standing_height_m(scaled: osim.Model, generic: osim.Model, generic_height_m: float) -> float:
-    """Stature implied by ``scaled``: ``generic_height_m`` times the ratio of the two models'
-    head-above-feet heights in their default (standing) pose."""
-    return generic_height_m * _head_above_feet_m(scaled) / _head_above_feet_m(generic)
-
-
-def _head_above_feet_m(model: osim.Model) -> float:
-    state = model.initSystem()
-    model.realizePosition(state)
-    bodies = model.getBodySet()
-    feet = [n for n in ("calcn_r", "calcn_l", "toes_r", "toes_l") if bodies.contains(n)]
-    if not bodies.contains("head") or not feet:
-        raise ScalingError(f"model {model.getName()} has no head or feet to measure its height")
-    top = bodies.get("head").getPositionInGround(state)[1]
-    return float(top - min(bodies.get(n).getPositionInGround(state)[1] for n in feet))
 
 
 # --- tool outputs ----------------------------------------------------------------------

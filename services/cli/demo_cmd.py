@@ -13,7 +13,8 @@ from rich.table import Table
 from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
 from pipeline.io.trc import write_trc
 from pipeline.metrics import kinematic_error
-from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.opensim.ik import run_ik
+from pipeline.opensim.scaling import scale_model
 from pipeline.synthetic.trials import synthesize_trial, write_trial
 from services.cli.errors import friendly
 from services.cli.progress import step_progress

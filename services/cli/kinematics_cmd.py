@@ -10,7 +10,8 @@ import typer
 from rich.console import Console
 
 from pipeline.io.trc import read_trc
-from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.opensim.ik import run_ik
+from pipeline.opensim.scaling import scale_model
 from pipeline.opensim.setup import MARKERSETS
 from services.cli.errors import friendly
 

@@ -7,13 +7,11 @@ import math
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from pipeline.subject_limits import HEIGHT_RANGE_M, MASS_RANGE_KG
 from services.db.enums import Sex
 from services.db.errors import FieldValidationError
 from services.db.paging import Page, paginate
 from services.db.tables import Subject
-
-HEIGHT_RANGE_M = (0.5, 2.5)
-MASS_RANGE_KG = (10.0, 300.0)
 
 
 def _check_range(field: str, value: float, bounds: tuple[float, float], unit: str) -> float:

@@ -29,7 +29,8 @@ def test_rmse_is_over_the_frames_both_runs_have() -> None:
 
 
 def test_the_dofs_are_coordinates_of_the_model_ik_writes() -> None:
-    from pipeline.opensim.setup import load_model, markerset_files
+    from pipeline.opensim.model import load_model
+    from pipeline.opensim.setup import markerset_files
 
     model = load_model(markerset_files("lstm").model)
     names = {c.getName() for c in model.getCoordinateSet()}

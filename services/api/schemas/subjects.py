@@ -5,9 +5,9 @@ from typing import Annotated
 
 from pydantic import BaseModel, Field
 
+from pipeline.subject_limits import HEIGHT_RANGE_M, MASS_RANGE_KG
 from services.api.schemas.common import Name, Number, PublicModel, Text
 from services.db.enums import Sex
-from services.db.subjects import HEIGHT_RANGE_M, MASS_RANGE_KG
 
 MAX_NOTES = 10_000
 

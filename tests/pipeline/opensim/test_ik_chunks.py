@@ -9,15 +9,10 @@ import pytest
 
 from pipeline.io.mot import read_mot
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, TRANSLATIONAL_DOFS
+from pipeline.opensim.ik import IKConfig, run_ik
 from pipeline.opensim.ik_chunks import ChunkConfig, chunk_spans, run_ik_chunked
-from pipeline.opensim.kinematics import IKConfig, run_ik
-from pipeline.opensim.setup import (
-    add_markers,
-    load_model,
-    marker_positions,
-    markerset_files,
-    scale_uniformly,
-)
+from pipeline.opensim.model import add_markers, load_model, marker_positions, scale_uniformly
+from pipeline.opensim.setup import markerset_files
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 

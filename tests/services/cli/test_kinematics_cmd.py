@@ -11,7 +11,8 @@ from typer.testing import CliRunner
 
 from pipeline.io.trc import write_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT
-from pipeline.opensim.setup import add_markers, load_model, marker_positions, markerset_files
+from pipeline.opensim.model import add_markers, load_model, marker_positions
+from pipeline.opensim.setup import markerset_files
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 from services.cli.kinematics_cmd import kinematics
 
