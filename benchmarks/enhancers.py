@@ -32,7 +32,8 @@ from pipeline.metrics import kinematic_error
 from pipeline.opensim.ik import run_ik
 from pipeline.opensim.scaling import scale_model
 from pipeline.synthetic.motions import MOTIONS
-from pipeline.synthetic.trials import Subject, SyntheticTrial, synthesize_trial
+from pipeline.synthetic.subjects import Subject
+from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories
 
 REFERENCE = "opencap-v0.3"

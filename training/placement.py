@@ -24,7 +24,7 @@ import opensim
 
 from pipeline.errors import ModelAssetError
 from pipeline.markers import KEYPOINTS, ROOT, ROOT_PAIR
-from pipeline.synthetic.trials import KEYPOINT_MARKERS, Subject, generic_model, subject_model
+from pipeline.synthetic.subjects import KEYPOINT_MARKERS, Subject, generic_model, subject_model
 from pipeline.trajectories import Coordinates
 
 PLACEMENTS_DIR: Final[Path] = Path(__file__).parent / "placements"

@@ -22,7 +22,8 @@ from scipy.optimize import least_squares
 from benchmarks.accuracy import BENCH_SEED
 from pipeline.enhancer import Enhancer, SubModel, load_enhancer
 from pipeline.markers import KEYPOINTS, ROOT_PAIR, indices
-from pipeline.synthetic.trials import KEYPOINT_MARKERS, synthesize_trial
+from pipeline.synthetic.subjects import KEYPOINT_MARKERS
+from pipeline.synthetic.trials import synthesize_trial
 from training.placement import MIDLINE, PLACEMENTS_DIR, Placement, mirrored, trial_rotations
 
 #: The free parameters: (keypoint type, axes). Sided types are the right side's.

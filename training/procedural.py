@@ -21,10 +21,11 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, Slerp
 
 from pipeline.errors import MotionLibraryError
-from pipeline.synthetic.motions import COORDINATES, NEUTRAL_DEG
+from pipeline.synthetic.motion_types import COORDINATES, NEUTRAL_DEG
 from pipeline.trajectories import Coordinates
 
-#: Physiological ranges (degrees, pipeline.synthetic.motions sign conventions) and the rest value.
+#: Physiological ranges (degrees, pipeline.synthetic.motion_types sign conventions) and the
+#: rest value.
 LIMITS_DEG: Final[dict[str, tuple[float, float, float]]] = {
     "hip_flexion": (-25.0, 120.0, 0.0),
     "hip_adduction": (-40.0, 25.0, -3.0),

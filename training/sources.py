@@ -8,7 +8,7 @@ import numpy as np
 
 from pipeline.errors import MotFormatError
 from pipeline.io.mot import read_mot, write_mot
-from pipeline.synthetic.motions import COORDINATES, NEUTRAL_DEG
+from pipeline.synthetic.motion_types import COORDINATES, NEUTRAL_DEG
 from pipeline.trajectories import Coordinates
 
 
@@ -24,7 +24,7 @@ def read_coordinates(path: Path | str, rate_hz: float) -> Coordinates:
     if missing:
         raise MotFormatError(
             f"{Path(path).name} lacks {', '.join(missing)}: is it a motion of the Pose2Sim "
-            "simple model (pipeline.synthetic.motions.COORDINATES)?"
+            "simple model (pipeline.synthetic.motion_types.COORDINATES)?"
         )
     t0, t1 = float(coords.times[0]), float(coords.times[-1])
     t = t0 + np.arange(int(np.floor((t1 - t0) * rate_hz + 1e-9)) + 1) / rate_hz

@@ -17,9 +17,9 @@ import opensim
 
 from pipeline.errors import ModelAssetError
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, ROOT_PAIR
-from pipeline.opensim.model import marker_positions
-from pipeline.synthetic.motions import COORDINATES
-from pipeline.synthetic.trials import BMI_RANGE, GENERIC_HEIGHT_M, KEYPOINT_MARKERS, generic_model
+from pipeline.opensim.model import GENERIC_HEIGHT_M, marker_positions
+from pipeline.synthetic.motion_types import COORDINATES
+from pipeline.synthetic.subjects import BMI_RANGE, KEYPOINT_MARKERS, generic_model
 from pipeline.trajectories import Coordinates
 from training.placement import (
     keypoint_bodies,

@@ -21,7 +21,8 @@ from pipeline.pose.keypoint_files import write_keypoints_npz
 from pipeline.pose.layouts import BODY_25
 from pipeline.pose.result import PoseResult
 from pipeline.synthetic.rig import virtual_rig
-from pipeline.synthetic.trials import make_subject, synthesize_trial
+from pipeline.synthetic.subjects import make_subject
+from pipeline.synthetic.trials import synthesize_trial
 from pipeline.synthetic.views import keypoints_2d
 
 

@@ -52,7 +52,8 @@ from pipeline.io.trc import read_trc
 from pipeline.synthetic.motions import MOTIONS
 from pipeline.synthetic.render import RENDERER_VERSION, RenderConfig, render_rig
 from pipeline.synthetic.rig import RIG_VERSION, RigSpec, trial_offsets, virtual_rig
-from pipeline.synthetic.trials import GENERATOR_VERSION, make_subject, synthesize_trial, write_trial
+from pipeline.synthetic.subjects import make_subject
+from pipeline.synthetic.trials import GENERATOR_VERSION, synthesize_trial, write_trial
 from pipeline.trajectories import Coordinates
 
 SESSION_FORMAT: Final[str] = "markerflow-session"

@@ -1,19 +1,19 @@
-"""Synthetic subjects and trials: the ground truth every benchmark is scored against.
+"""Synthetic trials: the ground truth every benchmark is scored against.
 
-A seed fixes a virtual subject (uniformly scaled Pose2Sim "simple" model, plausible mass) and
-the motion's parameters. For each frame the truth coordinates are set on the subject's model
-and every marker is read in ground: the 43 anatomical "_study" markers (Markers_LSTM.xml) and
-the video keypoints where pose estimators put them (Markers_Body25.xml; midHip is the mean of
-RHip and LHip). The pelvis translation is then solved so that the feet stay on the floor
-(see pipeline.synthetic.motions.Support). Gaussian noise on the keypoints imitates a pose estimator.
+A seed fixes a virtual subject (pipeline.synthetic.subjects) and the motion's parameters. For
+each frame the truth coordinates are set on the subject's model and every marker is read in
+ground: the 43 anatomical "_study" markers (Markers_LSTM.xml) and the video keypoints where
+pose estimators put them (Markers_Body25.xml; midHip is the mean of RHip and LHip). The pelvis
+translation is then solved so that the feet stay on the floor (see
+pipeline.synthetic.motion_types.Support). Gaussian noise on the keypoints imitates a pose
+estimator.
 
 Coordinates of the subject's model are unclamped: the truth is exactly what is rendered, and
-some motions leave the generic ranges (pipeline.synthetic.motions.EXCEEDS_MODEL_RANGE).
+some motions leave the generic ranges (pipeline.synthetic.motion_types.EXCEEDS_MODEL_RANGE).
 """
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -23,68 +23,36 @@ import numpy as np
 import opensim
 from scipy.ndimage import gaussian_filter1d
 
-from models.registry import load_registry
-from pipeline.errors import ModelAssetError, MotionLibraryError
+from pipeline.errors import MotionLibraryError
 from pipeline.io.atomic import write_json_atomic
 from pipeline.io.mot import write_mot
 from pipeline.io.trc import write_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, ROOT_PAIR
-from pipeline.synthetic.motions import (
+from pipeline.opensim.model import MODEL_NAME
+from pipeline.synthetic.motion_types import (
     COORDINATES,
     GRAVITY_MPS2,
-    MOTIONS,
     TRANSLATIONS,
     Motion,
     Support,
-    generate_motion,
-    motion_rng,
+)
+from pipeline.synthetic.motions import MOTIONS, generate_motion, motion_rng
+from pipeline.synthetic.subjects import (
+    KEYPOINT_MARKERS,
+    SOLE_PREFIX,
+    Subject,
+    make_subject,
+    subject_model,
 )
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 GENERATOR_VERSION: Final[str] = "synthetic-1"
-#: Standing height of the generic model. Derived, not assumed: in the neutral pose with the
-#: lowest foot-sole point on the floor, the eyes (Markers_Coco133 REye/LEye) are 1.586 m up;
-#: eye height is 0.936 of stature (Drillis & Contini 1966), giving 1.694 m. Knee centre
-#: (0.4835 m = 0.285 H) gives 1.696 m. It matches Rajagopal et al.'s 170 cm generic subject.
-#: tests/pipeline/synthetic/test_trials.py re-derives it from the model.
-GENERIC_HEIGHT_M: Final[float] = 1.69
-EYE_HEIGHT_FRACTION: Final[float] = 0.936
-SCALE_RANGE: Final[tuple[float, float]] = (0.9, 1.1)
-BMI_RANGE: Final[tuple[float, float]] = (19.0, 28.0)
-#: The 19 keypoints that are markers on the model; midHip is computed from ROOT_PAIR.
-KEYPOINT_MARKERS: Final[tuple[str, ...]] = tuple(k for k in KEYPOINTS if k != ROOT)
-MODEL_NAME: Final[str] = "pose2sim-simple"
-_SUBJECT_STREAM, _NOISE_STREAM = 1, 2
-_SOLE_PREFIX, _SURFACE_PREFIX = "_sole_", "_surface_"
-#: Extra skin points (generic-model frames, metres) that only decide what touches the floor
-#: when lying; rough anthropometric estimates where no marker sits on the body's surface.
-_SURFACE_POINTS: Final[dict[str, tuple[str, tuple[float, float, float]]]] = {
-    "occiput": ("head", (-0.09, 0.08, 0.0)),
-    "forehead": ("head", (0.10, 0.09, 0.0)),
-    "scapula_r": ("torso", (-0.11, 0.25, 0.07)),
-    "scapula_l": ("torso", (-0.11, 0.25, -0.07)),
-    "chest_r": ("torso", (0.12, 0.22, 0.07)),
-    "chest_l": ("torso", (0.12, 0.22, -0.07)),
-    "belly": ("torso", (0.10, 0.05, 0.0)),
-    "sacrum": ("pelvis", (-0.17, -0.04, 0.0)),
-    "buttock_r": ("pelvis", (-0.19, -0.10, 0.08)),
-    "buttock_l": ("pelvis", (-0.19, -0.10, -0.08)),
-}
+_NOISE_STREAM = 2
 #: Horizontal anchoring: sole points within a few mm of the lowest carry the body's weight.
 _CONTACT_SOFTNESS_M: Final[float] = 0.004
 #: Lowest sole point of a swing foot is kept this far above the floor (real gait: ~1-2 cm).
 _SWING_CLEARANCE_M: Final[float] = 0.015
 _PROBE_DEG, _MAX_LIFT_DEG = 5.0, 15.0
-
-
-@dataclass(frozen=True)
-class Subject:
-    """A virtual subject; it depends on the seed only, so every motion of a seed shares it."""
-
-    seed: int
-    scale: float
-    height_m: float
-    mass_kg: float
 
 
 @dataclass(frozen=True)
@@ -119,91 +87,6 @@ class _Rig:
 
     def prefixed(self, prefix: str) -> list[int]:
         return [i for i, n in enumerate(self.names) if n.startswith(prefix)]
-
-
-def make_subject(seed: int) -> Subject:
-    """The subject of ``seed``: scale in SCALE_RANGE, height = GENERIC_HEIGHT_M * scale,
-    mass from a BMI in BMI_RANGE."""
-    if not (isinstance(seed, int | np.integer) and seed >= 0):
-        raise MotionLibraryError(f"seed must be a non-negative integer, got {seed!r}")
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), _SUBJECT_STREAM]))
-    scale = float(rng.uniform(*SCALE_RANGE))
-    height_m = GENERIC_HEIGHT_M * scale
-    return Subject(int(seed), scale, height_m, float(rng.uniform(*BMI_RANGE)) * height_m**2)
-
-
-def _marker_file(path: Path, names: tuple[str, ...]) -> dict[str, tuple[str, tuple[float, ...]]]:
-    """(body, location) of ``names`` in an OpenSim marker-set XML."""
-    found = {}
-    for m in ET.parse(path).getroot().iter("Marker"):
-        frame, loc = m.findtext("socket_parent_frame"), m.findtext("location")
-        if m.get("name") in names and frame and loc:
-            found[m.get("name")] = (frame.rsplit("/", 1)[-1], tuple(float(x) for x in loc.split()))
-    missing = [n for n in names if n not in found]
-    if missing:
-        raise ModelAssetError(
-            f"{path.name} lacks markers {', '.join(missing)}; "
-            "re-install with `markerflow models fetch --force`"
-        )
-    return found
-
-
-@lru_cache(maxsize=1)
-def generic_model() -> opensim.Model:
-    """The generic model with every synthetic marker added and all coordinates unclamped.
-
-    Loaded once per process; callers clone it. Sole points are the model's foot contact
-    sphere centres (1 cm below the calcaneus origin, i.e. under the heel pad).
-    """
-    opensim.Logger.setLevelString("error")
-    entry = load_registry().get(MODEL_NAME)
-    model = opensim.Model(str(entry.file("Model_Pose2Sim_simple.osim")))
-    coords = model.getCoordinateSet()
-    names = tuple(coords.get(i).getName() for i in range(coords.getSize()))
-    if names != COORDINATES:
-        raise ModelAssetError(
-            f"{MODEL_NAME} coordinates differ from pipeline.synthetic.motions.COORDINATES"
-            f" ({len(names)} vs {len(COORDINATES)}); wrong model version?"
-        )
-    for i in range(coords.getSize()):
-        coords.get(i).set_clamped(False)
-    bodies = model.getBodySet()
-    points = _marker_file(entry.file("Markers_LSTM.xml"), ANATOMICAL_MARKERS)
-    points |= _marker_file(entry.file("Markers_Body25.xml"), KEYPOINT_MARKERS)
-    points |= {_SURFACE_PREFIX + k: v for k, v in _SURFACE_POINTS.items()}
-    for name, (body, loc) in points.items():
-        model.addMarker(opensim.Marker(name, bodies.get(body), opensim.Vec3(*loc)))
-    spheres = model.getContactGeometrySet()
-    for i in range(spheres.getSize()):
-        g = spheres.get(i)
-        if g.getConcreteClassName() == "ContactSphere":
-            model.addMarker(
-                opensim.Marker(_SOLE_PREFIX + g.getName(), g.getFrame(), g.get_location())
-            )
-    if not any(
-        model.getMarkerSet().get(i).getName().startswith(_SOLE_PREFIX)
-        for i in range(model.getMarkerSet().getSize())
-    ):
-        raise ModelAssetError(f"{MODEL_NAME} has no foot contact spheres to define the soles")
-    model.finalizeConnections()
-    return model
-
-
-def subject_model(subject: Subject) -> opensim.Model:
-    """A new copy of the subject's scaled model (markers included), e.g. to print as .osim."""
-    model = generic_model().clone()
-    state = model.initSystem()
-    scales = opensim.ScaleSet()
-    bodies = model.getBodySet()
-    for i in range(bodies.getSize()):
-        s = opensim.Scale()
-        s.setSegmentName(bodies.get(i).getName())
-        s.setScaleFactors(opensim.Vec3(subject.scale, subject.scale, subject.scale))
-        s.setApply(True)
-        scales.cloneAndAppend(s)
-    if not model.scale(state, scales, True, subject.mass_kg):
-        raise ModelAssetError(f"OpenSim could not scale {MODEL_NAME} by {subject.scale:.3f}")
-    return model
 
 
 @lru_cache(maxsize=8)
@@ -278,7 +161,7 @@ def _ground(motion: Motion, rel: np.ndarray, rig: _Rig, scale: float, rate_hz: f
     lifted = np.zeros(n)
     step = np.zeros((n - 1, 2))
     for col, side in enumerate(("_r", "_l")):
-        sole = rel[:, [i for i in rig.prefixed(_SOLE_PREFIX) if rig.names[i].endswith(side)]]
+        sole = rel[:, [i for i in rig.prefixed(SOLE_PREFIX) if rig.names[i].endswith(side)]]
         low = sole[:, :, 1].min(axis=1)
         lifted += share[:, col] * (floor - low)
         # The sole points near the lowest bear the weight: the foot rolls heel to toe on them.
@@ -298,7 +181,7 @@ def _ground(motion: Motion, rel: np.ndarray, rig: _Rig, scale: float, rate_hz: f
     step[forced] = np.stack([np.cos(psi[forced]), -np.sin(psi[forced])], axis=1) * speed[:, None]
     trans[1:, [0, 2]] = np.cumsum(step, axis=0)
     trans[:, [0, 2]] -= trans[:, [0, 2]].mean(axis=0)  # centre the path on the capture volume
-    all_soles = rel[:, rig.prefixed(_SOLE_PREFIX), 1].min(axis=1)
+    all_soles = rel[:, rig.prefixed(SOLE_PREFIX), 1].min(axis=1)
     trans[:, 1] = np.where(contact, lifted, floor - all_soles)
     _ballistic(trans[:, 1], floor - all_soles, ~contact, rate_hz)
     return trans
@@ -306,7 +189,7 @@ def _ground(motion: Motion, rel: np.ndarray, rig: _Rig, scale: float, rate_hz: f
 
 def _sole_heights(rel: np.ndarray, rig: _Rig, trans: np.ndarray, floor: np.ndarray) -> np.ndarray:
     """``(T, 2)`` height of each foot's lowest sole point (right, left) above the floor."""
-    sole = rig.prefixed(_SOLE_PREFIX)
+    sole = rig.prefixed(SOLE_PREFIX)
     low = [rel[:, [i for i in sole if rig.names[i].endswith(s)], 1].min(axis=1) for s in "rl"]
     return np.stack(low, axis=1) + trans[:, 1:2] - floor[:, None]
 
@@ -416,7 +299,7 @@ def render_markers(
     """Anatomical markers then keypoints (midHip last) of ``subject`` at ``coordinates``.
 
     For checking a kinematics result against the truth model; coordinates need every name
-    in pipeline.synthetic.motions.COORDINATES (deg / m).
+    in pipeline.synthetic.motion_types.COORDINATES (deg / m).
     """
     missing = [c for c in COORDINATES if c not in coordinates.names]
     if missing:

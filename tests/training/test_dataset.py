@@ -8,7 +8,7 @@ import pytest
 
 from benchmarks.accuracy import BENCH_SEED, AccuracyConfig
 from pipeline.markers import KEYPOINTS, ROOT
-from pipeline.synthetic.motions import COORDINATES
+from pipeline.synthetic.motion_types import COORDINATES
 from training.dataset import DatasetConfig, plan_clips, split_of, synthesize_split
 from training.presets import PRESETS
 from training.procedural import ProceduralConfig, procedural_motion

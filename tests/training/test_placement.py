@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from pipeline.markers import KEYPOINTS, ROOT
-from pipeline.synthetic.trials import KEYPOINT_MARKERS, synthesize_trial
+from pipeline.synthetic.subjects import KEYPOINT_MARKERS
+from pipeline.synthetic.trials import synthesize_trial
 from training.placement import (
     PlacementError,
     keypoint_bodies,

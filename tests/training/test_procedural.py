@@ -3,7 +3,7 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pipeline.synthetic.motions import COORDINATES
+from pipeline.synthetic.motion_types import COORDINATES
 from training.procedural import LIMITS_DEG, ProceduralConfig, procedural_motion
 
 

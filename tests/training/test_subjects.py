@@ -2,8 +2,8 @@
 
 import numpy as np
 
+from pipeline.opensim.model import GENERIC_HEIGHT_M
 from pipeline.synthetic.motions import generate_motion
-from pipeline.synthetic.trials import GENERIC_HEIGHT_M
 from training.subjects import (
     ASYMMETRY,
     GLOBAL_RANGE,

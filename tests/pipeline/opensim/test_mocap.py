@@ -11,7 +11,8 @@ from pipeline.metrics import kinematic_error
 from pipeline.opensim.mocap import c3d_to_coordinates, markerset_path, read_c3d, resample
 from pipeline.opensim.model import add_markers, load_model, marker_positions, scale_uniformly
 from pipeline.opensim.setup import markerset_files
-from pipeline.synthetic.motions import COORDINATES, generate_motion
+from pipeline.synthetic.motion_types import COORDINATES
+from pipeline.synthetic.motions import generate_motion
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 ezc3d = pytest.importorskip("ezc3d")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from pipeline.errors import MotionLibraryError
-from pipeline.synthetic.motions import COORDINATES, MOTIONS, TRANSLATIONS, Support, generate_motion
+from pipeline.synthetic.motion_types import COORDINATES, TRANSLATIONS, Support
+from pipeline.synthetic.motions import MOTIONS, generate_motion
 
 IN_DISTRIBUTION = {"walk", "run", "squat", "sit_to_stand", "drop_jump"}
 OUT_OF_DISTRIBUTION = {

@@ -17,7 +17,7 @@ from pipeline.synthetic.sessions import (
     validate_session,
     write_session,
 )
-from pipeline.synthetic.trials import make_subject
+from pipeline.synthetic.subjects import make_subject
 from pipeline.video import probe_video
 from services.cli.synth_session_cmd import parse_resolution, synth_session
 
