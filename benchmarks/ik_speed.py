@@ -40,13 +40,19 @@ from pipeline.markers import (
     TRANSLATIONAL_DOFS,
 )
 from pipeline.opensim.ik import IKConfig, IKResult, run_ik
-from pipeline.opensim.model import add_markers, load_model, marker_positions, scale_uniformly
+from pipeline.opensim.model import (
+    GENERIC_HEIGHT_M,
+    add_markers,
+    load_model,
+    marker_positions,
+    scale_uniformly,
+)
 from pipeline.opensim.scaling import scale_model
 from pipeline.opensim.setup import markerset_files
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 SCALE = 1.08
-HEIGHT_M = 1.70 * SCALE
+HEIGHT_M = GENERIC_HEIGHT_M * SCALE
 CONFIGS = {
     "shipped": IKConfig(trim_model=False, unclamp=False, task_weights=()),
     "untrimmed": IKConfig(trim_model=False),

@@ -32,7 +32,14 @@ from pipeline.opensim.ik import (
     marker_locations_file,
     run_ik_tool,
 )
-from pipeline.opensim.model import MODEL_FILE, MODEL_NAME, load_model, set_default_pose, trim_for_ik
+from pipeline.opensim.model import (
+    GENERIC_HEIGHT_M,
+    MODEL_FILE,
+    MODEL_NAME,
+    load_model,
+    set_default_pose,
+    trim_for_ik,
+)
 from pipeline.opensim.setup import (
     MarkerSetFiles,
     marker_names,
@@ -275,7 +282,7 @@ def scale(
         out_dir / f"scale_factors_{config.markerset}.xml",
         out_dir / "scale_setup.xml",
     )
-    subject = (1.7, config.mass_kg)  # height is informational for the ScaleTool
+    subject = (GENERIC_HEIGHT_M, config.mass_kg)  # height is informational for the ScaleTool
     log_path = out_dir / "mocap_scale.log"
     with opensim_log(log_path, config.opensim_log_level):
         run_scale_tool(files, generic, trc, span, subject, available, outputs)

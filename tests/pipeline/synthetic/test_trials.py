@@ -1,5 +1,5 @@
-"""Synthetic subjects and trials on the real OpenSim model: determinism, anthropometrics,
-noise, keypoint and marker geometry, ground contact, and the files a trial is written to."""
+"""Synthetic trials on the real OpenSim model: determinism, noise, keypoint and marker
+geometry, ground contact, and the files a trial is written to."""
 
 from __future__ import annotations
 
@@ -9,24 +9,14 @@ import numpy as np
 import opensim
 import pytest
 
-from models.registry import load_registry
 from pipeline.errors import MotionLibraryError
 from pipeline.io.mot import read_mot
 from pipeline.io.trc import read_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT
-from pipeline.synthetic.motions import COORDINATES, EXCEEDS_MODEL_RANGE, MOTIONS, generate_motion
-from pipeline.synthetic.trials import (
-    BMI_RANGE,
-    EYE_HEIGHT_FRACTION,
-    GENERIC_HEIGHT_M,
-    KEYPOINT_MARKERS,
-    SCALE_RANGE,
-    generic_model,
-    make_subject,
-    render_markers,
-    synthesize_trial,
-    write_trial,
-)
+from pipeline.synthetic.motion_types import COORDINATES, EXCEEDS_MODEL_RANGE
+from pipeline.synthetic.motions import MOTIONS, generate_motion
+from pipeline.synthetic.subjects import KEYPOINT_MARKERS, generic_model
+from pipeline.synthetic.trials import render_markers, synthesize_trial, write_trial
 
 pytestmark = pytest.mark.integration
 SEED = 11
@@ -40,36 +30,6 @@ def static():
 @pytest.fixture(scope="module")
 def walk():
     return synthesize_trial("walk", SEED, noise_mm=18.0, duration_s=3.0)
-
-
-def test_subjects_are_plausible_and_seeded():
-    subjects = [make_subject(s) for s in range(60)]
-    for s in subjects:
-        assert SCALE_RANGE[0] <= s.scale <= SCALE_RANGE[1]
-        assert s.height_m == pytest.approx(GENERIC_HEIGHT_M * s.scale)
-        assert BMI_RANGE[0] <= s.mass_kg / s.height_m**2 <= BMI_RANGE[1]
-    assert make_subject(5) == make_subject(5)
-    assert len({s.scale for s in subjects}) == len(subjects)
-    assert np.ptp([s.scale for s in subjects]) > 0.15  # spans the range
-
-
-def test_generic_height_is_derived_from_the_model():
-    """Eyes (Coco133) above the lowest sole point, neutral pose, over the eye-height ratio."""
-    model = generic_model().clone()
-    coco = load_registry().get("pose2sim-simple").file("Markers_Coco133.xml")
-    eyes = opensim.MarkerSet(str(coco))
-    for name in ("REye", "LEye"):
-        model.addMarker(eyes.get(name).clone())
-    state = model.initSystem()
-    for i in range(model.getCoordinateSet().getSize()):
-        model.getCoordinateSet().get(i).setValue(state, 0.0, False)
-    model.realizePosition(state)
-    ms = model.getMarkerSet()
-    y = {ms.get(i).getName(): ms.get(i).getLocationInGround(state)[1] for i in range(ms.getSize())}
-    floor = min(v for k, v in y.items() if k.startswith("_sole_"))
-    eye_height = 0.5 * (y["REye"] + y["LEye"]) - floor
-    assert eye_height / EYE_HEIGHT_FRACTION == pytest.approx(GENERIC_HEIGHT_M, abs=0.01)
-    assert (y["RKnee"] - floor) / 0.285 == pytest.approx(GENERIC_HEIGHT_M, abs=0.02)
 
 
 def test_same_arguments_give_bitwise_identical_trials(walk):
