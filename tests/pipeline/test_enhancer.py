@@ -121,12 +121,23 @@ def test_validation_errors_name_the_problem() -> None:
         enhance(kp.frames(0, 9), 1.75, 70.0, V03)
 
 
-def test_sessions_cached_with_explicit_providers() -> None:
+def test_sessions_cached_per_thread_count_on_the_chosen_providers() -> None:
     a = load_enhancer("opencap-v0.3")
     b = load_enhancer("opencap-v0.3")
-    assert a.body.session is b.body.session
-    assert a.body.session.get_providers()[-1] == "CPUExecutionProvider"
-    assert providers()[-1] == "CPUExecutionProvider"
+    assert a.body.session is b.body.session and a.arm.session is b.arm.session
+    assert a.body.session.get_providers() == providers()
+    assert a.body.session.get_session_options().intra_op_num_threads == 1
+    two = load_enhancer("opencap-v0.3", intra_op_threads=2)
+    assert two.body.session is not a.body.session
+    assert two.body.session.get_session_options().intra_op_num_threads == 2
+
+
+def test_providers_prefer_cuda_and_fall_back_to_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
+    gpu = ["TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider"]
+    monkeypatch.setattr(ort, "get_available_providers", lambda: gpu)
+    assert providers() == ["CUDAExecutionProvider", "CPUExecutionProvider"]
+    monkeypatch.setattr(ort, "get_available_providers", lambda: ["AzureExecutionProvider"])
+    assert providers() == ["CPUExecutionProvider"]
 
 
 def test_our_model_honours_the_same_contract() -> None:

@@ -1,5 +1,3 @@
-import time
-
 import numpy as np
 import pytest
 
@@ -104,16 +102,15 @@ def test_shape_errors() -> None:
         triangulate(uv[:1], conf[:1], cams[:1])
 
 
-def test_speed_600_frames_20_keypoints() -> None:
-    _, uv, conf, cams = scene(4, T=600, K=20, noise_px=1.0)
-    uv[3, ::10, ::5] += 50.0  # some outliers to exercise the rejection path
-    triangulate(uv[:, :10], conf[:, :10], cams)  # warm-up
-    start = time.perf_counter()
+def test_outliers_in_a_long_trial_are_rejected() -> None:
+    """600 frames, one view 50 px off on every 10th frame and 5th keypoint: those views are
+    voted out and the points stay accurate. (Speed is measured by `markerflow bench speed`.)"""
+    X, uv, conf, cams = scene(4, T=600, K=20, noise_px=1.0)
+    uv[3, ::10, ::5] += 50.0
     result = triangulate(uv, conf, cams)
-    elapsed = time.perf_counter() - start
     assert result.points.shape == (600, 20, 3)
     assert not result.views_used[3, ::10, ::5].any() and (result.n_views < 4).sum() == 240
-    assert elapsed < 1.0, f"{elapsed:.3f} s"
+    assert np.nanmax(np.linalg.norm(result.points - X, axis=2)) < 0.02
 
 
 def test_two_views_that_disagree_give_nan() -> None:
