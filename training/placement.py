@@ -156,7 +156,7 @@ def _bench_model(subject: Subject) -> opensim.Model:
 
 
 def trial_rotations(subject: Subject, coords: Coordinates) -> np.ndarray:
-    """``(T, 19, 3, 3)`` keypoint body rotations of a pipeline.synthetic.trials subject's trial."""
+    """``(T, 19, 3, 3)`` keypoint body rotations of a synthetic subject's trial."""
     bodies = tuple(dict.fromkeys(keypoint_bodies()))
     _, rot = read_positions_and_rotations(_bench_model(subject), coords, (), bodies)
     return keypoint_rotations(rot, bodies)

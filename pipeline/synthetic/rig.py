@@ -43,7 +43,7 @@ HEIGHT_RANGE_M: Final[tuple[float, float]] = (1.0, 1.3)
 TARGET_HEIGHT_M: Final[float] = 0.8
 FOCAL_RANGE: Final[tuple[float, float]] = (0.78, 0.88)  # fx / image width
 OFFSET_RANGE_FRAMES: Final[tuple[int, int]] = (2, 6)
-_RIG_STREAM: Final[int] = 3  # pipeline.synthetic.trials uses streams 1 and 2 of the same seed
+_RIG_STREAM: Final[int] = 3  # synthetic subjects and trials use streams 1 and 2
 _OFFSET_STREAM: Final[int] = 5
 
 

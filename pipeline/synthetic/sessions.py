@@ -31,9 +31,10 @@ offsets.json (truth, not part of the schema): ``{"convention": ..., "fps": 60.0,
 "truth_frames": 181}``; camera ``c``'s frame ``i`` shows truth frame ``i - offset``
 (pipeline.sync.velocity's sign convention, see pipeline.synthetic.render).
 
-Every trial of a session has the subject of the seed (pipeline.synthetic.trials) and the cameras
-of the seed's rig (pipeline.synthetic.rig); each trial gets its own offsets (rig.trial_offsets). The
-videos show ``trial.keypoints``, i.e. with ``noise_mm`` of noise when it is non-zero.
+Every trial of a session has the subject of the seed (pipeline.synthetic.subjects) and the
+cameras of the seed's rig (pipeline.synthetic.rig); each trial gets its own offsets
+(rig.trial_offsets). The videos show ``trial.keypoints``, i.e. with ``noise_mm`` of noise when
+it is non-zero.
 session.json is written last, so a directory without one is an unfinished session.
 """
 

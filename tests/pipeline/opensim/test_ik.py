@@ -134,7 +134,7 @@ def test_ik_refuses_the_wrong_marker_set(
 
 
 def test_scaling_and_ik_on_a_synthetic_subject(tmp_path: Path) -> None:
-    """pipeline.synthetic.trials's subject: arms down in the static trial, Body25 keypoints."""
+    """A pipeline.synthetic.subjects subject: arms down in the static trial, Body25 keypoints."""
     synthetic = pytest.importorskip("pipeline.synthetic.trials")
     static = synthetic.synthesize_trial("static", 3, duration_s=1.5, rate_hz=30.0)
     subject = static.subject
