@@ -39,18 +39,20 @@ from pipeline.markers import (
     ROTATIONAL_DOFS,
     TRANSLATIONAL_DOFS,
 )
-from pipeline.opensim.kinematics import IKConfig, IKResult, run_ik, scale_model
-from pipeline.opensim.setup import (
+from pipeline.opensim.ik import IKConfig, IKResult, run_ik
+from pipeline.opensim.model import (
+    GENERIC_HEIGHT_M,
     add_markers,
     load_model,
     marker_positions,
-    markerset_files,
     scale_uniformly,
 )
+from pipeline.opensim.scaling import scale_model
+from pipeline.opensim.setup import markerset_files
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 SCALE = 1.08
-HEIGHT_M = 1.70 * SCALE
+HEIGHT_M = GENERIC_HEIGHT_M * SCALE
 CONFIGS = {
     "shipped": IKConfig(trim_model=False, unclamp=False, task_weights=()),
     "untrimmed": IKConfig(trim_model=False),
