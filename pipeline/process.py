@@ -35,6 +35,7 @@ from pipeline.pose.keypoint_zip import read_openpose_zip
 from pipeline.pose.layouts import get_layout, to_markerflow
 from pipeline.pose.result import PoseResult
 from pipeline.session import Session, TrialSpec
+from pipeline.steps import Step, StepInputs, role, steps_for
 from pipeline.subject_height import session_height
 from pipeline.subject_selection import apply_selection, select_across_cameras
 from pipeline.sync.calibrated import sync_report, synchronize_calibrated
@@ -53,7 +54,6 @@ ALGORITHMS = {
 }
 log = logging.getLogger(__name__)
 
-STEPS = ("pose", "triangulation", "enhancement", "scaling", "ik")
 Progress = Callable[[str, str], None]
 
 
@@ -351,9 +351,9 @@ def process_trial(
     out: Path,
     config: ProcessConfig,
     progress: Progress | None = None,
-    ik: bool = True,
+    steps: tuple[Step, ...] | None = None,
 ) -> dict[str, Any]:
-    """Run every step of one trial (a dynamic one's IK only if ``ik``); a PipelineError is
+    """Run the steps of one trial (default: the table's for its kind); a PipelineError is
     recorded in the report, not raised."""
     report: dict[str, Any] = {
         "trial": trial.name,
@@ -364,26 +364,38 @@ def process_trial(
         "config": _resolved(config),
         "status": "done",
     }
-    plan: list[tuple[str, Callable[[], dict[str, Any]]]] = [
-        (f"pose:{c}", lambda c=c: step_pose(session, trial, c, out, config))
-        for c in _cameras(session, config)
-    ]
-    plan += [
-        ("triangulation", lambda: step_triangulation(session, trial, out, config)),
-        ("enhancement", lambda: step_enhancement(session, trial, out, config)),
-    ]
-    if trial.kind == "static":
-        plan.append(("scaling", lambda: step_scaling(session, out)))
-    elif ik:
-        plan.append(("ik", lambda: step_ik(session, trial, out, ik_workers=config.ik_workers)))
-    run_steps(report, plan, trial, progress)
+    if steps is None:
+        steps = steps_for(role(trial.kind))
+    run_steps(report, _plan(session, trial, out, config, steps), trial, progress)
     _write_report(trial_dir(out, trial) / "report.json", report)
     return report
 
 
+Plan = list[tuple[str, Callable[[], dict[str, Any]]]]
+
+
+def _plan(
+    session: Session, trial: TrialSpec, out: Path, config: ProcessConfig, steps: tuple[Step, ...]
+) -> Plan:
+    """Each step as a report entry and a call; a per-camera step once per camera."""
+    plan: Plan = []
+    for step in steps:
+        if step.per_camera:
+            plan += [
+                (
+                    f"{step.name}:{c}",
+                    lambda s=step, c=c: s.run(StepInputs(session, trial, out, config, c)),
+                )
+                for c in _cameras(session, config)
+            ]
+        else:
+            plan.append((step.name, lambda s=step: s.run(StepInputs(session, trial, out, config))))
+    return plan
+
+
 def run_steps(
     report: dict[str, Any],
-    plan: list[tuple[str, Callable[[], dict[str, Any]]]],
+    plan: Plan,
     trial: TrialSpec,
     progress: Progress | None = None,
 ) -> None:
@@ -412,18 +424,25 @@ def _scaled_on_dynamic_trials(
     progress: Progress | None,
 ) -> dict[str, dict[str, Any]]:
     """No static trial: the dynamic trials up to their markers (in order: the first one's
-    height estimate serves the rest), one scaling on the stillest of them, then their IK."""
-    reports = {t.name: process_trial(session, t, out, config, progress, ik=False) for t in dynamic}
+    height estimate serves the rest), the once-per-session steps (scaling on the stillest of
+    them), then the rest of each (IK)."""
+    steps = steps_for("self_scaling")
+    first = next(i for i, s in enumerate(steps) if s.per_session)
+    before = steps[:first]
+    shared = tuple(s for s in steps[first:] if s.per_session)
+    after = tuple(s for s in steps[first:] if not s.per_session)
+    reports = {
+        t.name: process_trial(session, t, out, config, progress, steps=before) for t in dynamic
+    }
     scaling: dict[str, Any] = {"status": "done", "steps": {}, "seconds": {}}
-    run_steps(scaling, [("scaling", lambda: step_scaling(session, out))], dynamic[0], progress)
+    run_steps(scaling, _plan(session, dynamic[0], out, config, shared), dynamic[0], progress)
     for t in dynamic:
         report = reports[t.name]
         if scaling["status"] != "done" and report["status"] == "done":
             report.update({k: v for k, v in scaling.items() if k not in ("steps", "seconds")})
         report["steps"].update(scaling["steps"])
         report["seconds"].update(scaling["seconds"])
-        ik = [("ik", lambda t=t: step_ik(session, t, out, ik_workers=config.ik_workers))]
-        run_steps(report, ik, t, progress)
+        run_steps(report, _plan(session, t, out, config, after), t, progress)
         _write_report(trial_dir(out, t) / "report.json", report)
     return reports
 

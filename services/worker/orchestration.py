@@ -38,10 +38,11 @@ from kombu.utils.uuid import uuid
 from sqlalchemy import select
 from sqlalchemy.orm import Session as DbSession
 
+from pipeline.steps import role, steps_for
 from services.db.enums import TrialKind
 from services.db.errors import NotFoundError
 from services.db.tables import CaptureSession, Run, Trial
-from services.worker.queues import TaskName
+from services.worker.queues import FINALIZE, task_name
 
 
 @dataclass(frozen=True)
@@ -80,29 +81,23 @@ def plan_run(db: DbSession, run_id: int) -> RunPlan:
     return RunPlan(run.id, capture.id, trial.kind, tuple(cameras), scales_itself)
 
 
-def _task(app: Celery, name: TaskName, *args: object) -> Signature:
-    return app.signature(name.value, args=args, immutable=True)
+def _task(app: Celery, name: str, *args: object) -> Signature:
+    return app.signature(name, args=args, immutable=True)
 
 
 def run_chain(app: Celery, plan: RunPlan, finalize_id: str) -> Signature:
-    if plan.kind == TrialKind.STATIC:
-        last = [TaskName.SCALING]
-    elif plan.scales_itself:
-        last = [TaskName.SCALING, TaskName.IK]
-    else:
-        last = [TaskName.IK]
+    """The run's steps (pipeline.steps, for its trial's role) then finalize."""
     parts: list[Signature] = []
-    poses = [_task(app, TaskName.POSE, plan.run_id, c) for c in plan.cameras]
-    if poses and app.backend.supports_native_join:
-        parts.append(group(poses))
-    else:  # none: no calibration, which triangulation reports
-        parts += poses
-    parts += [
-        _task(app, TaskName.TRIANGULATION, plan.run_id),
-        _task(app, TaskName.ENHANCEMENT, plan.run_id),
-        *(_task(app, name, plan.run_id) for name in last),
-        _task(app, TaskName.FINALIZE, plan.run_id).set(task_id=finalize_id),
-    ]
+    for step in steps_for(role(plan.kind.value, plan.scales_itself)):
+        if not step.per_camera:
+            parts.append(_task(app, task_name(step), plan.run_id))
+            continue
+        each = [_task(app, task_name(step), plan.run_id, c) for c in plan.cameras]
+        if each and app.backend.supports_native_join:
+            parts.append(group(each))
+        else:  # none: no calibration, which the next step reports
+            parts += each
+    parts.append(_task(app, FINALIZE, plan.run_id).set(task_id=finalize_id))
     return chain(*parts)
 
 

@@ -1,4 +1,4 @@
-"""Queues, task names, routes and time limits: the one table every other worker module reads.
+"""Queues, task names, routes and time limits, from the steps' table (pipeline.steps).
 
 Pose estimation runs on the `pose` queue (GPU workers in a server install); everything else on
 `cpu`. The embedded install runs one worker that consumes both.
@@ -12,6 +12,7 @@ from typing import Any
 
 from kombu import Queue as KombuQueue
 
+from pipeline.steps import STEPS, Step
 from services.db.enums import StepName
 
 
@@ -20,13 +21,21 @@ class Queue(enum.StrEnum):
     CPU = "cpu"
 
 
-class TaskName(enum.StrEnum):
-    POSE = "markerflow.pose"
-    TRIANGULATION = "markerflow.triangulation"
-    ENHANCEMENT = "markerflow.enhancement"
-    SCALING = "markerflow.scaling"
-    IK = "markerflow.ik"
-    FINALIZE = "markerflow.finalize"
+def task_name(step: Step) -> str:
+    return f"markerflow.{step.name}"
+
+
+FINALIZE = "markerflow.finalize"
+
+#: One task per step of pipeline.steps.STEPS (POSE = "markerflow.pose", ...), then FINALIZE.
+TaskName = enum.StrEnum(
+    "TaskName",
+    [(s.name.upper(), task_name(s)) for s in STEPS] + [("FINALIZE", FINALIZE)],
+    module=__name__,
+)
+
+#: Each step task's step.
+STEP_OF: dict[TaskName, Step] = {TaskName(task_name(s)): s for s in STEPS}
 
 
 @dataclass(frozen=True)
@@ -39,31 +48,18 @@ class TimeLimit:
 
 
 QUEUE_OF: dict[TaskName, Queue] = {
-    TaskName.POSE: Queue.POSE,
-    TaskName.TRIANGULATION: Queue.CPU,
-    TaskName.ENHANCEMENT: Queue.CPU,
-    TaskName.SCALING: Queue.CPU,
-    TaskName.IK: Queue.CPU,
+    **{name: Queue(step.queue) for name, step in STEP_OF.items()},
     TaskName.FINALIZE: Queue.CPU,
 }
 
-# Pose is the longest step: one ONNX pass per video frame (18,000 frames for 10 min at 30 fps).
 TIME_LIMITS: dict[TaskName, TimeLimit] = {
-    TaskName.POSE: TimeLimit(soft_s=3300, hard_s=3600),
-    TaskName.TRIANGULATION: TimeLimit(soft_s=600, hard_s=660),
-    TaskName.ENHANCEMENT: TimeLimit(soft_s=600, hard_s=660),
-    TaskName.SCALING: TimeLimit(soft_s=600, hard_s=660),
-    TaskName.IK: TimeLimit(soft_s=1800, hard_s=1860),
+    **{name: TimeLimit(step.soft_s, step.hard_s) for name, step in STEP_OF.items()},
     TaskName.FINALIZE: TimeLimit(soft_s=60, hard_s=120),
 }
 
 #: The RunSteps each task moves; triangulation also syncs the cameras and filters.
 STEPS_OF: dict[TaskName, tuple[StepName, ...]] = {
-    TaskName.POSE: (StepName.POSE,),
-    TaskName.TRIANGULATION: (StepName.SYNC, StepName.TRIANGULATION, StepName.FILTERING),
-    TaskName.ENHANCEMENT: (StepName.ENHANCEMENT,),
-    TaskName.SCALING: (StepName.SCALING,),
-    TaskName.IK: (StepName.IK,),
+    **{name: tuple(StepName(n) for n in step.recorded) for name, step in STEP_OF.items()},
     TaskName.FINALIZE: (),
 }
 

@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session as DbSession
 from pipeline.errors import FilteringError, PipelineError, SyncError
 from pipeline.io.atomic import write_json_atomic
 from pipeline.process import trial_dir
+from pipeline.steps import STEPS, role, steps_for
 from services.db import artifacts, capture, runs
 from services.db.enums import (
     ArtifactKind,
@@ -30,13 +31,6 @@ from services.db.tables import Artifact, Run, RunStep, Trial
 from services.storage import ArtifactStore, StoredObject, artifact_key
 from services.worker.context import RunContext
 
-COMMON_STEPS = (
-    StepName.POSE,
-    StepName.SYNC,
-    StepName.TRIANGULATION,
-    StepName.FILTERING,
-    StepName.ENHANCEMENT,
-)
 FINISHED_RUN = frozenset({RunStatus.DONE, RunStatus.FAILED})
 
 
@@ -66,11 +60,8 @@ class Output:
 def applicable_steps(kind: TrialKind, scaled_itself: bool = False) -> tuple[StepName, ...]:
     """The steps a run of this kind does; a dynamic run with no static trial to take a model
     from (``scaled_itself``) also scales."""
-    if kind == TrialKind.STATIC:
-        return (*COMMON_STEPS, StepName.SCALING)
-    if scaled_itself:
-        return (*COMMON_STEPS, StepName.SCALING, StepName.IK)
-    return (*COMMON_STEPS, StepName.IK)
+    steps = steps_for(role(kind.value, scaled_itself))
+    return tuple(StepName(n) for s in steps for n in s.recorded)
 
 
 def own_model_key(db: DbSession, run_id: int) -> str | None:
@@ -239,9 +230,12 @@ def record_pose_camera(
 
 
 def pose_outputs(ctx: RunContext) -> list[Output]:
+    """Every camera's files of the per-camera step."""
+    step = next(s for s in STEPS if s.per_camera)
     return [
-        output(ctx, work_dir(ctx) / "pose" / f"{c}.npz", ArtifactKind.KEYPOINTS_2D, c)
+        output(ctx, f.path(ctx.out, ctx.trial, c), ArtifactKind(f.artifact), c)
         for c in ctx.cameras
+        for f in step.writes
     ]
 
 

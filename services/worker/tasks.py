@@ -30,6 +30,7 @@ from sqlalchemy.exc import OperationalError, SQLAlchemyError
 
 from pipeline import process
 from pipeline.errors import PipelineError
+from pipeline.steps import Step, StepInputs, by_name
 from services.db.engine import dispose_engines, session_scope
 from services.db.enums import ArtifactKind, StepName
 from services.db.tables import Run
@@ -39,7 +40,7 @@ from services.storage import LocalArtifactStore
 from services.worker import records
 from services.worker.app import THREAD_ENV, get_worker_settings
 from services.worker.context import RunContext, load_run_context
-from services.worker.queues import STEPS_OF, TIME_LIMITS, TaskName
+from services.worker.queues import STEP_OF, STEPS_OF, TIME_LIMITS, TaskName
 from services.worker.records import Output, StaticPending, StepNotReady
 
 log = logging.getLogger(__name__)
@@ -139,55 +140,40 @@ def _skipped(run_id: int, name: TaskName, why: str) -> dict[str, Any]:
 
 
 def _outputs(ctx: RunContext, name: TaskName, camera: str | None) -> list[Output]:
-    wd = records.work_dir(ctx)
-    if name == TaskName.POSE:
-        assert camera is not None
-        return [
-            records.output(ctx, wd / "pose" / f"{camera}.npz", ArtifactKind.KEYPOINTS_2D, camera)
-        ]
-    if name == TaskName.TRIANGULATION:
-        return [records.output(ctx, wd / "keypoints.trc", ArtifactKind.KEYPOINTS_TRC)]
-    if name == TaskName.ENHANCEMENT:
-        return [records.output(ctx, wd / "markers.trc", ArtifactKind.MARKERS_TRC)]
-    if name == TaskName.SCALING:
-        path = process.scaled_model_path(ctx.out)
-        return [records.output(ctx, path, ArtifactKind.SCALED_OSIM)]
-    if name == TaskName.IK:
-        return [
-            records.output(ctx, wd / "kinematics.mot", ArtifactKind.KINEMATICS_MOT),
-            records.output(ctx, wd / "kinematics_marker_errors.sto", ArtifactKind.IK_ERRORS),
-        ]
-    raise ValueError(f"{name} writes no step outputs")
+    if name not in STEP_OF:
+        raise ValueError(f"{name} writes no step outputs")
+    step = STEP_OF[name]
+    index_camera = camera if step.per_camera else None
+    return [
+        records.output(
+            ctx, f.path(ctx.out, ctx.trial, camera), ArtifactKind(f.artifact), index_camera
+        )
+        for f in step.writes
+    ]
+
+
+def _required(step: Step) -> tuple[StepName, ...]:
+    return tuple(StepName(by_name(r).main) for r in step.requires if not by_name(r).per_camera)
 
 
 #: The steps that must be done before a task starts (checked, since a duplicate delivery can
-#: run a chain's next task before this one's predecessor finished).
+#: run a chain's next task before this one's predecessor finished). A per-camera step is
+#: checked by its cameras' artifacts instead (records.sync_pose_step).
 REQUIRES: dict[TaskName, tuple[StepName, ...]] = {
-    TaskName.ENHANCEMENT: (StepName.TRIANGULATION,),
-    TaskName.SCALING: (StepName.ENHANCEMENT,),
-    TaskName.IK: (StepName.ENHANCEMENT,),
+    name: _required(step) for name, step in STEP_OF.items() if _required(step)
 }
 
 
 def _compute(ctx: RunContext, name: TaskName, camera: str | None, model: Path | None) -> dict:
-    if name == TaskName.POSE:
-        assert camera is not None
-        return process.step_pose(ctx.session, ctx.trial, camera, ctx.out, ctx.config)
-    if name == TaskName.TRIANGULATION:
-        return process.step_triangulation(ctx.session, ctx.trial, ctx.out, ctx.config)
-    if name == TaskName.ENHANCEMENT:
-        return process.step_enhancement(ctx.session, ctx.trial, ctx.out, ctx.config)
-    if name == TaskName.SCALING:
-        return process.step_scaling(ctx.session, ctx.out)
-    return process.step_ik(
-        ctx.session, ctx.trial, ctx.out, model=model, ik_workers=ctx.config.ik_workers
-    )
+    inputs = StepInputs(ctx.session, ctx.trial, ctx.out, ctx.config, camera, model)
+    return STEP_OF[name].run(inputs)
 
 
 def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None) -> dict:
     """Everything a step task does; see the module docstring."""
     settings = get_settings()
     store = LocalArtifactStore.from_settings(settings)
+    step = STEP_OF[name]
     steps = STEPS_OF[name]
     worker = _worker_id(task)
     model: Path | None = None
@@ -198,7 +184,7 @@ def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None)
         if camera is not None and camera not in ctx.cameras:
             raise PipelineError(f"run {run_id} does not use camera {camera!r}")
         outs = _outputs(ctx, name, camera)
-        if name == TaskName.POSE:
+        if step.per_camera:
             done = records.outputs_exist(db, store, run_id, outs)
             if done:
                 records.sync_pose_step(db, store, ctx)
@@ -209,11 +195,12 @@ def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None)
         if done:
             records.touch_worker(db, run_id, worker=worker)
             return _skipped(run_id, name, "done before, its artifacts exist")
-        if name == TaskName.TRIANGULATION and not records.sync_pose_step(db, store, ctx):
+        after_cameras = any(by_name(r).per_camera for r in step.requires)
+        if after_cameras and not records.sync_pose_step(db, store, ctx):
             raise StepNotReady(f"run {run_id}: not every camera's 2D keypoints are in yet")
         if not records.steps_done(db, run_id, REQUIRES.get(name, ())):
             raise StepNotReady(f"run {run_id}: {name.value} needs {REQUIRES[name]} done first")
-        if name == TaskName.IK:
+        if step.needs_model:
             try:
                 model = records.static_model(db, store, ctx)
             except StaticPending as exc:
@@ -221,7 +208,7 @@ def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None)
                 raise task.retry(
                     exc=exc, countdown=wait.static_wait_s, max_retries=wait.static_wait_tries
                 ) from exc
-        stem = name.value.removeprefix("markerflow.")
+        stem = step.name
         if camera is not None:
             stem = f"{stem}-cam{ctx.camera_index[camera]}"
         again = records.mark_started(records.work_dir(ctx) / "steps" / f"{stem}.started")
@@ -235,11 +222,11 @@ def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None)
         records.work_dir(ctx) / "steps" / f"{stem}.json", {"result": result, "seconds": seconds}
     )
     with session_scope(settings.database_url) as db:
-        if name == TaskName.POSE:
+        if step.per_camera:
             out, obj = stored[0]
             records.record_pose_camera(db, store, ctx, out, obj, seconds)
         else:
-            records.register(db, run_id, steps[len(steps) // 2], stored)
+            records.register(db, run_id, StepName(step.main), stored)
             records.finish_steps(db, run_id, steps, seconds)
     return {"run_id": run_id, "task": name.value, "camera": camera, "seconds": seconds}
 
@@ -311,29 +298,23 @@ def _options(name: TaskName) -> dict[str, Any]:
     }
 
 
-@shared_task(**_options(TaskName.POSE))
-def pose(self: Task, run_id: int, camera: str) -> dict:
-    return run_step(self, run_id, TaskName.POSE, camera)
+def _register(name: TaskName, step: Step) -> Task:
+    """The step's task: `(run_id, camera)` for a per-camera step, else `(run_id)`."""
+    if step.per_camera:
+
+        def run(self: Task, run_id: int, camera: str) -> dict:
+            return run_step(self, run_id, name, camera)
+    else:
+
+        def run(self: Task, run_id: int) -> dict:
+            return run_step(self, run_id, name)
+
+    run.__name__ = run.__qualname__ = step.name
+    return shared_task(**_options(name))(run)
 
 
-@shared_task(**_options(TaskName.TRIANGULATION))
-def triangulation(self: Task, run_id: int) -> dict:
-    return run_step(self, run_id, TaskName.TRIANGULATION)
-
-
-@shared_task(**_options(TaskName.ENHANCEMENT))
-def enhancement(self: Task, run_id: int) -> dict:
-    return run_step(self, run_id, TaskName.ENHANCEMENT)
-
-
-@shared_task(**_options(TaskName.SCALING))
-def scaling(self: Task, run_id: int) -> dict:
-    return run_step(self, run_id, TaskName.SCALING)
-
-
-@shared_task(**_options(TaskName.IK))
-def ik(self: Task, run_id: int) -> dict:
-    return run_step(self, run_id, TaskName.IK)
+#: One task per step of the table, named after it (markerflow.pose, ...).
+STEP_TASKS: dict[str, Task] = {step.name: _register(name, step) for name, step in STEP_OF.items()}
 
 
 @shared_task(**_options(TaskName.FINALIZE))

@@ -1,0 +1,129 @@
+"""The steps' table: process_trial's plan and process_session's order come from it, so a step
+added to the table (and only there) runs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+
+from pipeline import process, steps
+from pipeline.steps import STEPS, Step, StepInputs, recorded_steps, role, steps_for
+
+
+def test_the_roles_steps_are_the_documented_order() -> None:
+    names = {r: [s.name for s in steps_for(r)] for r in steps.ROLES}
+    common = ["pose", "triangulation", "enhancement"]
+    assert names == {
+        "static": [*common, "scaling"],
+        "dynamic": [*common, "ik"],
+        "self_scaling": [*common, "scaling", "ik"],
+    }
+    assert role("static") == "static" and role("static", True) == "static"
+    assert role("dynamic") == "dynamic" and role("dynamic", True) == "self_scaling"
+    expected = ("pose", "sync", "triangulation", "filtering", "enhancement", "scaling", "ik")
+    assert recorded_steps() == expected
+
+
+def test_every_requirement_is_an_earlier_step() -> None:
+    for i, step in enumerate(STEPS):
+        earlier = {s.name for s in STEPS[:i]}
+        assert set(step.requires) <= earlier, step.name
+        assert step.soft_s < step.hard_s and step.queue in ("pose", "cpu")
+
+
+def test_the_table_loads_neither_opensim_nor_onnxruntime() -> None:
+    """The API routes tasks from it, and must stay light."""
+    code = (
+        "import sys, pipeline.steps; "
+        "heavy = ('opensim', 'onnxruntime', 'pipeline.process'); "
+        "print(sorted(m for m in heavy if m in sys.modules))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
+class _Calls:
+    """Stand-in step functions that log their calls instead of computing."""
+
+    def __init__(self) -> None:
+        self.log: list[tuple[str, str, str | None]] = []
+
+    def fake(self, step: Step) -> Step:
+        def run(i: StepInputs) -> dict[str, Any]:
+            self.log.append((step.name, i.trial.name, i.camera))
+            return {"ran": step.name}
+
+        return dataclasses.replace(step, run=run)
+
+
+def _with_extra_step(monkeypatch: pytest.MonkeyPatch, calls: _Calls) -> None:
+    """The table with every function faked and one more step, `check`, after enhancement."""
+    table = [calls.fake(s) for s in STEPS]
+    at = [s.name for s in table].index("enhancement") + 1
+    extra = Step(
+        "check", lambda i: {}, reads=("markers.trc",), writes=(), requires=("enhancement",)
+    )
+    table.insert(at, calls.fake(extra))
+    monkeypatch.setattr(steps, "STEPS", tuple(table))
+
+
+def _session(*trials: tuple[str, str]) -> SimpleNamespace:
+    specs = [SimpleNamespace(name=n, kind=k) for n, k in trials]
+    static = next((t for t in specs if t.kind == "static"), None)
+    return SimpleNamespace(
+        camera_names=("cam0", "cam1"),
+        trials=specs,
+        static_trial=static,
+        subject=SimpleNamespace(height_m=1.75),
+    )
+
+
+def test_an_added_step_runs_in_each_trial(monkeypatch, tmp_path: Path) -> None:
+    calls = _Calls()
+    _with_extra_step(monkeypatch, calls)
+    session = _session(("still", "static"), ("walk", "dynamic"))
+    reports = process.process_session(session, tmp_path, process.ProcessConfig(ik_workers=1))
+    poses = ["pose:cam0", "pose:cam1"]
+    assert list(reports["still"]["steps"]) == [
+        *poses,
+        "triangulation",
+        "enhancement",
+        "check",
+        "scaling",
+    ]
+    assert list(reports["walk"]["steps"]) == [*poses, "triangulation", "enhancement", "check", "ik"]
+    assert reports["walk"]["steps"]["check"] == {"ran": "check"}
+    assert [c for c in calls.log if c[0] == "check"] == [
+        ("check", "still", None),
+        ("check", "walk", None),
+    ]
+    written = json.loads((tmp_path / "walk" / "report.json").read_text())
+    assert written["status"] == "done" and "check" in written["seconds"]
+
+
+def test_with_no_static_trial_the_session_step_runs_once(monkeypatch, tmp_path: Path) -> None:
+    calls = _Calls()
+    _with_extra_step(monkeypatch, calls)
+    session = _session(("walk", "dynamic"), ("run", "dynamic"))
+    reports = process.process_session(session, tmp_path, process.ProcessConfig(ik_workers=1))
+    tail = ["triangulation", "enhancement", "check", "scaling", "ik"]
+    assert list(reports["run"]["steps"]) == ["pose:cam0", "pose:cam1", *tail]
+    order = [(name, trial) for name, trial, _ in calls.log if name != "pose"]
+    assert order == [
+        ("triangulation", "walk"),
+        ("enhancement", "walk"),
+        ("check", "walk"),
+        ("triangulation", "run"),
+        ("enhancement", "run"),
+        ("check", "run"),
+        ("scaling", "walk"),  # once, for both
+        ("ik", "walk"),
+        ("ik", "run"),
+    ]
