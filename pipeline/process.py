@@ -5,7 +5,8 @@ steps wrote there and writes its own files under fixed names, atomically. So ste
 in one process (``process_session``) or as separate queued tasks, and a rerun starts from
 the step that failed. Per trial, under ``OUT/<trial>/``: ``pose/<camera>.npz`` (2D keypoints,
 markerflow's 20), ``keypoints.trc``, ``markers.trc``, ``kinematics.mot`` (dynamic trials),
-``report.json``; once per session: ``OUT/model/scaled_lstm.osim``.
+``report.json``; once per session: ``OUT/model/scaled_lstm.osim``. Which steps a trial runs,
+in which order, is the table in `pipeline.steps`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +37,7 @@ from pipeline.pose.keypoint_zip import read_openpose_zip
 from pipeline.pose.layouts import get_layout, to_markerflow
 from pipeline.pose.result import PoseResult
 from pipeline.session import Session, TrialSpec
-from pipeline.steps import Step, StepInputs, role, steps_for
+from pipeline.steps import Plan, Step, StepInputs, plan, role, split_at_session, steps_for
 from pipeline.subject_height import session_height
 from pipeline.subject_selection import apply_selection, select_across_cameras
 from pipeline.sync.calibrated import sync_report, synchronize_calibrated
@@ -366,31 +368,15 @@ def process_trial(
     }
     if steps is None:
         steps = steps_for(role(trial.kind))
-    run_steps(report, _plan(session, trial, out, config, steps), trial, progress)
+    run_steps(report, _plan(steps, session, trial, out, config), trial, progress)
     _write_report(trial_dir(out, trial) / "report.json", report)
     return report
 
 
-Plan = list[tuple[str, Callable[[], dict[str, Any]]]]
-
-
 def _plan(
-    session: Session, trial: TrialSpec, out: Path, config: ProcessConfig, steps: tuple[Step, ...]
+    steps: tuple[Step, ...], session: Session, trial: TrialSpec, out: Path, config: ProcessConfig
 ) -> Plan:
-    """Each step as a report entry and a call; a per-camera step once per camera."""
-    plan: Plan = []
-    for step in steps:
-        if step.per_camera:
-            plan += [
-                (
-                    f"{step.name}:{c}",
-                    lambda s=step, c=c: s.run(StepInputs(session, trial, out, config, c)),
-                )
-                for c in _cameras(session, config)
-            ]
-        else:
-            plan.append((step.name, lambda s=step: s.run(StepInputs(session, trial, out, config))))
-    return plan
+    return plan(steps, StepInputs(session, trial, out, config), partial(_cameras, session, config))
 
 
 def run_steps(
@@ -426,23 +412,19 @@ def _scaled_on_dynamic_trials(
     """No static trial: the dynamic trials up to their markers (in order: the first one's
     height estimate serves the rest), the once-per-session steps (scaling on the stillest of
     them), then the rest of each (IK)."""
-    steps = steps_for("self_scaling")
-    first = next(i for i, s in enumerate(steps) if s.per_session)
-    before = steps[:first]
-    shared = tuple(s for s in steps[first:] if s.per_session)
-    after = tuple(s for s in steps[first:] if not s.per_session)
+    before, shared, after = split_at_session(steps_for("self_scaling"))
     reports = {
         t.name: process_trial(session, t, out, config, progress, steps=before) for t in dynamic
     }
     scaling: dict[str, Any] = {"status": "done", "steps": {}, "seconds": {}}
-    run_steps(scaling, _plan(session, dynamic[0], out, config, shared), dynamic[0], progress)
+    run_steps(scaling, _plan(shared, session, dynamic[0], out, config), dynamic[0], progress)
     for t in dynamic:
         report = reports[t.name]
         if scaling["status"] != "done" and report["status"] == "done":
             report.update({k: v for k, v in scaling.items() if k not in ("steps", "seconds")})
         report["steps"].update(scaling["steps"])
         report["seconds"].update(scaling["seconds"])
-        run_steps(report, _plan(session, t, out, config, after), t, progress)
+        run_steps(report, _plan(after, session, t, out, config), t, progress)
         _write_report(trial_dir(out, t) / "report.json", report)
     return reports
 

@@ -11,8 +11,9 @@ not load OpenSim or onnxruntime (the step functions are imported when a step run
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Literal
@@ -192,3 +193,35 @@ def recorded_steps() -> tuple[str, ...]:
 
 def by_name(name: str) -> Step:
     return next(s for s in STEPS if s.name == name)
+
+
+#: A trial's steps as (report entry, call), in order.
+Plan = list[tuple[str, Callable[[], dict[str, Any]]]]
+
+
+def plan(table: tuple[Step, ...], inputs: StepInputs, cameras: Callable[[], Sequence[str]]) -> Plan:
+    """Each step as its report entry and a call; a per-camera step once per camera
+    (``<name>:<camera>``)."""
+    out: Plan = []
+    for step in table:
+        if step.per_camera:
+            out += [
+                (f"{step.name}:{c}", partial(step.run, replace(inputs, camera=c)))
+                for c in cameras()
+            ]
+        else:
+            out.append((step.name, partial(step.run, inputs)))
+    return out
+
+
+def split_at_session(
+    table: tuple[Step, ...],
+) -> tuple[tuple[Step, ...], tuple[Step, ...], tuple[Step, ...]]:
+    """The steps before the first once-per-session one, the once-per-session ones, the rest."""
+    first = next(i for i, s in enumerate(table) if s.per_session)
+    rest = table[first:]
+    return (
+        table[:first],
+        tuple(s for s in rest if s.per_session),
+        tuple(s for s in rest if not s.per_session),
+    )

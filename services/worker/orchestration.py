@@ -1,4 +1,4 @@
-"""A run's canvas, and a session's.
+"""A run's canvas, and a session's: the steps of `pipeline.steps` for the run's trial, in order.
 
 One trial::
 

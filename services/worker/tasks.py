@@ -2,7 +2,8 @@
 
 A task re-reads the run from the database (`context.load_run_context`), skips itself when its
 step is already done and its artifacts exist (a retry, a redelivery after a crash), calls the
-`pipeline.process` step, copies the step's files to their artifact keys, and records the step.
+step's function, copies the step's files to their artifact keys, and records the step. The
+tasks, their outputs and requirements come from the steps' table (`pipeline.steps`).
 
 Failures: a `PipelineError` (the user's data) fails the step with its message, the run and the
 trial, keeps earlier steps' artifacts and stops the chain, with no retry. Transient errors (the
