@@ -5,7 +5,8 @@ steps wrote there and writes its own files under fixed names, atomically. So ste
 in one process (``process_session``) or as separate queued tasks, and a rerun starts from
 the step that failed. Per trial, under ``OUT/<trial>/``: ``pose/<camera>.npz`` (2D keypoints,
 markerflow's 20), ``keypoints.trc``, ``markers.trc``, ``kinematics.mot`` (dynamic trials),
-``report.json``; once per session: ``OUT/model/scaled_lstm.osim``.
+``report.json``; once per session: ``OUT/model/scaled_lstm.osim``. Which steps a trial runs,
+in which order, is the table in `pipeline.steps`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +37,7 @@ from pipeline.pose.keypoint_zip import read_openpose_zip
 from pipeline.pose.layouts import get_layout, to_markerflow
 from pipeline.pose.result import PoseResult
 from pipeline.session import Session, TrialSpec
+from pipeline.steps import Plan, Step, StepInputs, plan, role, split_at_session, steps_for
 from pipeline.subject_height import session_height
 from pipeline.subject_selection import apply_selection, select_across_cameras
 from pipeline.sync.calibrated import sync_report, synchronize_calibrated
@@ -53,7 +56,6 @@ ALGORITHMS = {
 }
 log = logging.getLogger(__name__)
 
-STEPS = ("pose", "triangulation", "enhancement", "scaling", "ik")
 Progress = Callable[[str, str], None]
 
 
@@ -351,9 +353,9 @@ def process_trial(
     out: Path,
     config: ProcessConfig,
     progress: Progress | None = None,
-    ik: bool = True,
+    steps: tuple[Step, ...] | None = None,
 ) -> dict[str, Any]:
-    """Run every step of one trial (a dynamic one's IK only if ``ik``); a PipelineError is
+    """Run the steps of one trial (default: the table's for its kind); a PipelineError is
     recorded in the report, not raised."""
     report: dict[str, Any] = {
         "trial": trial.name,
@@ -364,26 +366,22 @@ def process_trial(
         "config": _resolved(config),
         "status": "done",
     }
-    plan: list[tuple[str, Callable[[], dict[str, Any]]]] = [
-        (f"pose:{c}", lambda c=c: step_pose(session, trial, c, out, config))
-        for c in _cameras(session, config)
-    ]
-    plan += [
-        ("triangulation", lambda: step_triangulation(session, trial, out, config)),
-        ("enhancement", lambda: step_enhancement(session, trial, out, config)),
-    ]
-    if trial.kind == "static":
-        plan.append(("scaling", lambda: step_scaling(session, out)))
-    elif ik:
-        plan.append(("ik", lambda: step_ik(session, trial, out, ik_workers=config.ik_workers)))
-    run_steps(report, plan, trial, progress)
+    if steps is None:
+        steps = steps_for(role(trial.kind))
+    run_steps(report, _plan(steps, session, trial, out, config), trial, progress)
     _write_report(trial_dir(out, trial) / "report.json", report)
     return report
 
 
+def _plan(
+    steps: tuple[Step, ...], session: Session, trial: TrialSpec, out: Path, config: ProcessConfig
+) -> Plan:
+    return plan(steps, StepInputs(session, trial, out, config), partial(_cameras, session, config))
+
+
 def run_steps(
     report: dict[str, Any],
-    plan: list[tuple[str, Callable[[], dict[str, Any]]]],
+    plan: Plan,
     trial: TrialSpec,
     progress: Progress | None = None,
 ) -> None:
@@ -412,18 +410,21 @@ def _scaled_on_dynamic_trials(
     progress: Progress | None,
 ) -> dict[str, dict[str, Any]]:
     """No static trial: the dynamic trials up to their markers (in order: the first one's
-    height estimate serves the rest), one scaling on the stillest of them, then their IK."""
-    reports = {t.name: process_trial(session, t, out, config, progress, ik=False) for t in dynamic}
+    height estimate serves the rest), the once-per-session steps (scaling on the stillest of
+    them), then the rest of each (IK)."""
+    before, shared, after = split_at_session(steps_for("self_scaling"))
+    reports = {
+        t.name: process_trial(session, t, out, config, progress, steps=before) for t in dynamic
+    }
     scaling: dict[str, Any] = {"status": "done", "steps": {}, "seconds": {}}
-    run_steps(scaling, [("scaling", lambda: step_scaling(session, out))], dynamic[0], progress)
+    run_steps(scaling, _plan(shared, session, dynamic[0], out, config), dynamic[0], progress)
     for t in dynamic:
         report = reports[t.name]
         if scaling["status"] != "done" and report["status"] == "done":
             report.update({k: v for k, v in scaling.items() if k not in ("steps", "seconds")})
         report["steps"].update(scaling["steps"])
         report["seconds"].update(scaling["seconds"])
-        ik = [("ik", lambda t=t: step_ik(session, t, out, ik_workers=config.ik_workers))]
-        run_steps(report, ik, t, progress)
+        run_steps(report, _plan(after, session, t, out, config), t, progress)
         _write_report(trial_dir(out, t) / "report.json", report)
     return reports
 
