@@ -22,7 +22,7 @@ $(INSTALLED): pyproject.toml
 	touch $@
 
 # The converter is a prerequisite too: a new converter version re-converts the TFLite models.
-$(ASSETS): models/manifest.toml models/tflite_onnx.py models/converted.py $(INSTALLED)
+$(ASSETS): models/manifest.toml pipeline/pose/tflite_onnx.py pipeline/pose/conversions.py $(INSTALLED)
 	$(BIN)/markerflow models fetch
 	mkdir -p $(dir $@) && touch $@
 

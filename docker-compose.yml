@@ -55,7 +55,7 @@ services:
   api:
     <<: *markerflow
     # Two processes: one is bound to a core by the GIL (see README, Concurrency).
-    command: ["uvicorn", "--factory", "services.api.production:create_production_app",
+    command: ["uvicorn", "--factory", "services.composition:create_production_app",
               "--host", "0.0.0.0", "--port", "8000", "--workers", "2"]
     ports:
       - "8000:8000"

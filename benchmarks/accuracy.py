@@ -22,11 +22,10 @@ from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
 from pipeline.metrics import kinematic_error
 from pipeline.opensim.kinematics import run_ik, scale_model
 from pipeline.synthetic.motions import MOTIONS
+from pipeline.synthetic.seeds import BENCH_SEED
 from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories
 
-#: Seeds from here on belong to benchmarks; enhancer training must never use them.
-BENCH_SEED = 1_000_000
 CONDITIONS = ("true", "enhanced", "keypoints")
 #: Falisse et al., Table II (accuracy task, video), for reference next to our numbers.
 PAPER_TABLE_II = {

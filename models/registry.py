@@ -9,12 +9,17 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from pipeline.errors import ModelAssetError
-
 MANIFEST_PATH = Path(__file__).with_name("manifest.toml")
 #: Our own committed weights live beside the manifest: models/<name>/<version>/...
 LOCAL_ROOT = Path(__file__).parent
 KINDS = ("enhancer", "pose", "person-detector", "opensim-model", "sample-data")
+
+
+class RegistryError(Exception):
+    """The manifest is invalid, or a model is unknown or not installed.
+
+    The pipeline re-raises it as pipeline.errors.ModelAssetError (pipeline.model_assets).
+    """
 
 
 @dataclass(frozen=True)
@@ -46,7 +51,7 @@ class ModelEntry:
     description: str
     files: tuple[ModelFile, ...]
     attribution: str = ""
-    #: A conversion fetch runs after installing the files (models.converted.CONVERSIONS),
+    #: A conversion fetch runs after installing the files (pipeline.pose.conversions.CONVERSIONS),
     #: which registers the result as a pose or person-detector card.
     convert: str = ""
     #: The person detector (a registry model name) a pose model runs with.
@@ -63,10 +68,10 @@ class ModelEntry:
     def file(self, path: str) -> Path:
         """Absolute path of one of this model's files; raises if it is not installed."""
         if path not in {f.path for f in self.files}:
-            raise ModelAssetError(f"model {self.name} has no file {path!r} in the manifest")
+            raise RegistryError(f"model {self.name} has no file {path!r} in the manifest")
         full = self.directory() / path
         if not full.is_file():
-            raise ModelAssetError(
+            raise RegistryError(
                 f"model {self.name} {self.version} is not installed ({full} is missing); "
                 "run `markerflow models fetch`"
             )
@@ -96,7 +101,7 @@ class Registry:
                 return m
         known = ", ".join(m.name for m in self.models if kind is None or m.kind == kind)
         what = f"{kind} model" if kind else "model"
-        raise ModelAssetError(f"no {what} named {name!r} in the registry (known: {known})")
+        raise RegistryError(f"no {what} named {name!r} in the registry (known: {known})")
 
     def of_kind(self, kind: str) -> tuple[ModelEntry, ...]:
         return tuple(m for m in self.models if m.kind == kind)
@@ -120,7 +125,7 @@ def parse_manifest(text: str) -> Registry:
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ModelAssetError(f"models/manifest.toml is not valid TOML: {exc}") from exc
+        raise RegistryError(f"models/manifest.toml is not valid TOML: {exc}") from exc
     sources = {
         key: Source(
             key,
@@ -136,9 +141,9 @@ def parse_manifest(text: str) -> Registry:
     entries = []
     for m in raw.get("models", []):
         if m["kind"] not in KINDS:
-            raise ModelAssetError(f"model {m['name']}: kind {m['kind']!r} is not one of {KINDS}")
+            raise RegistryError(f"model {m['name']}: kind {m['kind']!r} is not one of {KINDS}")
         if m["source"] != "local" and m["source"] not in sources:
-            raise ModelAssetError(f"model {m['name']}: unknown source {m['source']!r}")
+            raise RegistryError(f"model {m['name']}: unknown source {m['source']!r}")
         files = tuple(ModelFile(f["path"], f["sha256"], f.get("member")) for f in m["files"])
         entries.append(
             ModelEntry(

@@ -33,6 +33,7 @@ from pipeline.markers import (
     BODY_RESPONSES,
     ROOT_PAIR,
 )
+from pipeline.model_assets import registry_errors
 from pipeline.trajectories import MarkerTrajectories
 
 log = logging.getLogger(__name__)
@@ -164,6 +165,7 @@ def _sub_model(
     return SubModel(features, responses, session, mean, std)
 
 
+@registry_errors()
 def load_enhancer(name: str = DEFAULT_ENHANCER, intra_op_threads: int = 1) -> Enhancer:
     """Load a registry enhancer; ONNX sessions are cached per process."""
     entry = load_registry().get(name, kind="enhancer")

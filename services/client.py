@@ -1,7 +1,7 @@
 """A small typed client for the markerflow REST API (/api/v1), on httpx.
 
 Used by `markerflow demo --service`, `markerflow batch`, the end-to-end tests and the service
-benchmark. Responses are the API's JSON objects as dicts; any 4xx/5xx raises `ApiError`
+benchmark. Responses are the API's JSON objects as dicts; any 4xx/5xx raises `ApiResponseError`
 carrying the API's `field` and `message`.
 """
 
@@ -22,7 +22,7 @@ DOWNLOAD_CHUNK = 1024 * 1024
 JSON = dict[str, Any]
 
 
-class ApiError(Exception):
+class ApiResponseError(Exception):
     """The API answered with an error status; `field` names the offending input (or None)."""
 
     def __init__(self, status_code: int, field: str | None, message: str) -> None:
@@ -41,8 +41,8 @@ class RunTimeout(TimeoutError):
         self.run = run
 
 
-def error_from(response: httpx.Response) -> ApiError:
-    """The ApiError of an error response: `{"detail": {field, message}}`, FastAPI's
+def error_from(response: httpx.Response) -> ApiResponseError:
+    """The ApiResponseError of an error response: `{"detail": {field, message}}`, FastAPI's
     validation list `{"detail": [{loc, msg}]}`, or plain text."""
     field: str | None = None
     message = response.text.strip() or response.reason_phrase
@@ -60,7 +60,7 @@ def error_from(response: httpx.Response) -> ApiError:
         message = "; ".join(str(d.get("msg", d)) for d in detail if isinstance(d, dict))
     elif isinstance(detail, str):
         message = detail
-    return ApiError(response.status_code, field, message)
+    return ApiResponseError(response.status_code, field, message)
 
 
 def _settings(

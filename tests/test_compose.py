@@ -54,13 +54,13 @@ def test_worker_queues_exist() -> None:
 
 def test_api_factory_builds_the_app_with_celery(monkeypatch: pytest.MonkeyPatch) -> None:
     cmd = SERVICES["api"]["command"]
-    assert cmd[:3] == ["uvicorn", "--factory", "services.api.production:create_production_app"]
+    assert cmd[:3] == ["uvicorn", "--factory", "services.composition:create_production_app"]
     for key, value in _env("api").items():
         monkeypatch.setenv(key, value)
     get_settings.cache_clear()
     try:
-        from services.api.production import create_production_app
-        from services.worker.dispatch import CeleryDispatcher
+        from services.composition import create_production_app
+        from services.worker.celery_dispatcher import CeleryDispatcher
 
         app = create_production_app()
         assert isinstance(app.state.dispatcher, CeleryDispatcher)

@@ -1,6 +1,6 @@
 """Training data: motions from four sources, rendered on training subjects, stored as shards.
 
-Sources: the motion library (seeds below benchmarks.accuracy.BENCH_SEED only), the procedural
+Sources: the motion library (seeds below pipeline.synthetic.seeds.BENCH_SEED only), the procedural
 generator, user .mot files, and C3D motion capture (converted by pipeline.opensim.mocap). Each clip
 is rendered on one or more uniform variants of one base subject; each base subject belongs to
 one split (``seed % 10``: 0-7 train, 8 val, 9 test), so a body never crosses splits, and the
@@ -25,10 +25,10 @@ from typing import Final
 
 import numpy as np
 
-from benchmarks.accuracy import BENCH_SEED
 from pipeline.io.atomic import atomic_path, write_json_atomic
 from pipeline.markers import KEYPOINTS, ROOT
 from pipeline.synthetic.motions import MOTIONS, generate_motion
+from pipeline.synthetic.seeds import BENCH_SEED
 from pipeline.trajectories import Coordinates
 from training.placement import check_mix, draw_offsets
 from training.procedural import ProceduralConfig, procedural_motion

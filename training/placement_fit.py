@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from benchmarks.accuracy import BENCH_SEED
 from pipeline.enhancer import Enhancer, SubModel, load_enhancer
 from pipeline.markers import KEYPOINTS, ROOT_PAIR, indices
+from pipeline.synthetic.seeds import BENCH_SEED
 from pipeline.synthetic.trials import KEYPOINT_MARKERS, synthesize_trial
 from training.placement import MIDLINE, PLACEMENTS_DIR, Placement, mirrored, trial_rotations
 

@@ -25,6 +25,9 @@ from training.train import TrainConfig, TrainResult, train
 
 log = logging.getLogger(__name__)
 Event = Callable[[str, dict], None]
+#: Benchmarks the finished model: (name, model folder, quick, progress per motion) -> the bench
+#: report. Passed in by the caller so training does not depend on benchmarks.
+BenchRunner = Callable[[str, Path, bool, Callable[[str], None]], dict]
 
 
 def _train_worker(cfg: TrainConfig, data_dir: str, out_dir: str, queue: object) -> dict:
@@ -81,7 +84,7 @@ def run_preset(
     version: str,
     data: DatasetConfig | None = None,
     reuse_data: bool = True,
-    bench: bool = True,
+    bench: BenchRunner | None = None,
     ship_to: Path | None = None,
     on_event: Event | None = None,
 ) -> dict:
@@ -159,17 +162,12 @@ def run_preset(
     metrics: dict = {}
     bench_result = None
     t = time.perf_counter()
-    if bench:
-        from benchmarks.enhancers import EnhancersBenchConfig
-        from benchmarks.enhancers import run as run_bench
-
-        cfg = EnhancersBenchConfig(
-            quick=preset.bench_quick,
-            enhancers=("opencap-v0.3",),
-            candidates=((name, str(model_dir)),),
-        )
-        bench_result = run_bench(
-            cfg, progress=lambda m: on_event and on_event("bench", {"motion": m})
+    if bench is not None:
+        bench_result = bench(
+            name,
+            model_dir,
+            preset.bench_quick,
+            lambda m: on_event and on_event("bench", {"motion": m}),
         )
         ours = bench_result["enhancers"][name]
         metrics = {

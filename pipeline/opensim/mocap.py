@@ -25,6 +25,7 @@ from models.registry import load_registry
 from pipeline.errors import InverseKinematicsError, MocapError, StaticTrialError
 from pipeline.io.mot import read_mot, write_mot
 from pipeline.io.trc import write_trc
+from pipeline.model_assets import registry_errors
 from pipeline.opensim.setup import (
     MarkerSetFiles,
     load_model,
@@ -246,6 +247,7 @@ def _weights(config: MocapConfig) -> dict[str, float]:
     return {m: config.low_weight for m in CMU_LOW_WEIGHT}
 
 
+@registry_errors()
 def scale(
     traj: MarkerTrajectories, window: tuple[int, int], out_dir: Path, config: MocapConfig
 ) -> Path:

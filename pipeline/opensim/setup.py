@@ -22,6 +22,7 @@ import opensim as osim
 
 from models.registry import load_registry
 from pipeline.errors import MarkerSetError, ModelAssetError, ScalingError
+from pipeline.model_assets import registry_errors
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 log = logging.getLogger(__name__)
@@ -62,6 +63,7 @@ _MARKERSETS: dict[str, tuple[str, str, str, tuple[tuple[str, str], ...]]] = {
 MARKERSETS: tuple[str, ...] = tuple(_MARKERSETS)
 
 
+@registry_errors()
 def markerset_files(name: str) -> MarkerSetFiles:
     """Locate a marker set's files through the model registry (raises if not installed)."""
     if name not in _MARKERSETS:

@@ -29,6 +29,7 @@ from pipeline.io.atomic import write_json_atomic
 from pipeline.io.mot import write_mot
 from pipeline.io.trc import write_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, ROOT_PAIR
+from pipeline.model_assets import registry_errors
 from pipeline.synthetic.motions import (
     COORDINATES,
     GRAVITY_MPS2,
@@ -149,6 +150,7 @@ def _marker_file(path: Path, names: tuple[str, ...]) -> dict[str, tuple[str, tup
 
 
 @lru_cache(maxsize=1)
+@registry_errors()
 def generic_model() -> opensim.Model:
     """The generic model with every synthetic marker added and all coordinates unclamped.
 

@@ -15,10 +15,9 @@ from fastapi import APIRouter, FastAPI, Request
 
 from services.api.auth_limit import FailedAuthLimiter
 from services.api.db_gate import DbGate, set_thread_limit
-from services.api.dispatch import Dispatcher, UnconfiguredDispatcher
 from services.api.docs_pages import install_docs
 from services.api.errors import install_error_handlers
-from services.api.health import Health, HealthProbe, NoProbe, health_report
+from services.api.health import Health, health_report
 from services.api.input_policy import InputPolicy
 from services.api.openapi_doc import ERROR_RESPONSES, install_openapi
 from services.api.processing import pipeline_version
@@ -36,6 +35,7 @@ from services.api.routes import (
 )
 from services.api.security_headers import SecurityHeaders
 from services.dashboard.mount import STATIC_DIR, mount_dashboard
+from services.queue_contract import Dispatcher, HealthProbe, NoProbe, UnconfiguredDispatcher
 from services.settings import Settings, get_settings
 from services.storage import ArtifactStore, LocalArtifactStore
 

@@ -14,13 +14,13 @@ from sqlalchemy.orm import Session
 
 from services.api.auth_limit import FailedAuthLimiter
 from services.api.db_gate import DbGate, DbLease
-from services.api.dispatch import Dispatcher
 from services.api.errors import ApiError, not_found
 from services.api.schemas.common import MAX_ID
 from services.db import accounts, batches, capture, runs, subjects
 from services.db.engine import get_sessionmaker
 from services.db.paging import MAX_LIMIT
 from services.db.tables import Artifact, Batch, CaptureSession, Run, Subject, Trial, User
+from services.queue_contract import Dispatcher
 from services.settings import Settings
 from services.storage import ArtifactStore
 

@@ -17,13 +17,13 @@ from fastapi import status
 from sqlalchemy.orm import Session
 
 from models.registry import load_registry
-from services.api.calibration import camera_names
-from services.api.dispatch import Dispatcher, DispatchError
+from services.api.calibration_check import camera_names
 from services.api.errors import ApiError
 from services.api.schemas.runs import RunOverrides
 from services.db import capture, runs
 from services.db.enums import RunStatus, TrialStatus, UploadKind
 from services.db.tables import Run, Trial
+from services.queue_contract import Dispatcher, DispatchError
 from services.settings import get_settings
 
 log = logging.getLogger(__name__)

@@ -27,13 +27,13 @@ def _api_errors(func: Callable[P, R]) -> Callable[P, R]:
     """The API's errors and unreachable servers as one `error:` line and exit code 1."""
     import httpx
 
-    from services.client import ApiError
+    from services.client import ApiResponseError
 
     @functools.wraps(func)
     def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
         try:
             return func(*args, **kwargs)
-        except ApiError as exc:
+        except ApiResponseError as exc:
             stderr.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
             raise typer.Exit(code=1) from None
         except httpx.HTTPError as exc:

@@ -9,6 +9,7 @@ from typing import ParamSpec, TypeVar
 import typer
 from rich.console import Console
 
+from models.registry import RegistryError
 from pipeline.errors import PipelineError
 
 DEBUG = False
@@ -18,13 +19,13 @@ stderr = Console(stderr=True)
 
 
 def friendly(func: Callable[P, R]) -> Callable[P, R]:
-    """Turn PipelineError and OSError into `error: ...` and exit code 1."""
+    """Turn PipelineError, RegistryError and OSError into `error: ...` and exit code 1."""
 
     @functools.wraps(func)
     def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
         try:
             return func(*args, **kwargs)
-        except (PipelineError, OSError) as exc:
+        except (PipelineError, RegistryError, OSError) as exc:
             if DEBUG:
                 raise
             stderr.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)

@@ -9,10 +9,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from models.converted import needs_conversion
-from models.fetch import fetch_all
 from models.registry import load_registry
+from pipeline.pose.conversions import needs_conversion
 from services.cli.errors import friendly
+from services.cli.model_fetch import fetch_all
 from services.cli.pose_cmd import add_detector, add_pose
 
 models_app = typer.Typer(help="Fetch and list registry models.", no_args_is_help=True)

@@ -18,13 +18,13 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from models.fetch import check_wheel, download_wheel, install_from_wheel
 from models.registry import ModelEntry, load_registry
 from pipeline.calibration.qualisys import load_qca
 from pipeline.camera import save_cameras
 from pipeline.errors import ModelAssetError, PipelineError
 from pipeline.io.atomic import write_json_atomic
 from services.cli.errors import friendly
+from services.cli.model_fetch import check_wheel, download_wheel, install_from_wheel
 
 console = Console(soft_wrap=True)
 DEMO_ENTRY = "pose2sim-demo-single"

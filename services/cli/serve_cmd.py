@@ -24,8 +24,8 @@ def serve(
     again (default: the longest task limit plus 10 minutes; the embedded broker also redelivers
     them when serve starts).
     """
+    from services.composition import serve as run_embedded
     from services.worker.embedded import EmbeddedError
-    from services.worker.embedded import serve as run_embedded
 
     try:
         run_embedded(host, port)

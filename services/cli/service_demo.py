@@ -160,7 +160,7 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
 
 def service_demo(keep: bool = False, port: int = 8000) -> None:
     """Run the demo; with `keep`, leave the server up until Ctrl-C."""
-    from services.client import ApiError, RunTimeout
+    from services.client import ApiResponseError, RunTimeout
     from services.settings import Settings
 
     data_dir = DEMO_DIR.resolve()
@@ -190,7 +190,7 @@ def service_demo(keep: bool = False, port: int = 8000) -> None:
                     time.sleep(0.5)
             except KeyboardInterrupt:
                 pass
-    except (DemoError, ApiError, RunTimeout) as exc:
+    except (DemoError, ApiResponseError, RunTimeout) as exc:
         stderr.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(code=1) from None
     finally:

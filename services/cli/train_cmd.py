@@ -20,6 +20,17 @@ C3dOpt = Annotated[list[Path] | None, typer.Option("--c3d", help="C3D mocap file
 MotOpt = Annotated[list[Path] | None, typer.Option("--mot", help="OpenSim .mot (repeatable).")]
 
 
+def _bench_enhancer(name: str, model_dir: Path, quick: bool, progress) -> dict:
+    """`bench enhancers` on a freshly trained model next to opencap-v0.3."""
+    from benchmarks.enhancers import EnhancersBenchConfig
+    from benchmarks.enhancers import run as run_bench
+
+    cfg = EnhancersBenchConfig(
+        quick=quick, enhancers=("opencap-v0.3",), candidates=((name, str(model_dir)),)
+    )
+    return run_bench(cfg, progress=progress)
+
+
 def _data_config(preset: str, c3d: list[Path] | None, mot: list[Path] | None, workers: int | None):
     from dataclasses import replace
 
@@ -92,7 +103,7 @@ def run(
             version,
             data=data,
             reuse_data=reuse_data,
-            bench=bench,
+            bench=_bench_enhancer if bench else None,
             ship_to=ship_to,
             on_event=on_event,
         )

@@ -20,8 +20,7 @@ import time
 from pathlib import Path
 from typing import IO
 
-from services.settings import Settings, get_settings
-from services.storage import LocalArtifactStore
+from services.settings import Settings
 from services.worker.app import SAFE_SQLA_TRANSPORT, THREAD_ENV, broker_settings
 from services.worker.queues import Queue
 from services.worker.transport import restore_all
@@ -229,33 +228,3 @@ def recover_broker(settings: Settings) -> int:
     if count:
         log.warning("redelivering %d task(s) interrupted when markerflow last stopped", count)
     return count
-
-
-def serve(host: str, port: int, settings: Settings | None = None) -> None:
-    """Migrate the database, start the worker, then serve the API until interrupted."""
-    import uvicorn
-
-    from services.api.app import create_app
-    from services.db.migrate import upgrade_head
-    from services.worker.dispatch import CeleryDispatcher
-    from services.worker.health import QueueProbe
-    from services.worker.supervisor import WorkerSupervisor
-
-    settings = settings or get_settings()
-    settings.ensure_dirs()
-    upgrade_head(settings.database_url)
-    partials = LocalArtifactStore.from_settings(settings).remove_partials()
-    if partials:
-        log.warning(
-            "removed %d partial file(s) of writes cut short when serve last stopped", partials
-        )
-    supervisor = WorkerSupervisor(settings).start()
-    try:
-        app = create_app(
-            settings,
-            dispatcher=CeleryDispatcher(settings=settings),
-            health_probe=QueueProbe(settings, supervisor=supervisor),
-        )
-        uvicorn.run(app, host=host, port=port)
-    finally:
-        supervisor.stop()

@@ -1,5 +1,5 @@
-"""The queue's side of `GET /health` (services.api.health's probe): the worker's and the
-broker's liveness and the oldest waiting task's age.
+"""The queue's side of `GET /health` (a services.queue_contract.HealthProbe): the worker's
+and the broker's liveness and the oldest waiting task's age.
 
 - Worker: from the supervisor when `markerflow serve` runs it; otherwise not watched.
 - Broker: the embedded SQLite broker is read directly (a waiting task is a visible row;
@@ -15,7 +15,7 @@ from datetime import datetime
 from sqlalchemy import create_engine, text
 from sqlalchemy.exc import SQLAlchemyError
 
-from services.api.health import ComponentHealth, QueueHealth
+from services.queue_contract import ComponentHealth, QueueHealth
 from services.settings import Settings
 from services.worker.app import broker_settings
 from services.worker.queues import Queue

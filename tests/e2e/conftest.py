@@ -1,6 +1,6 @@
 """End-to-end stacks over real HTTP: API and Celery worker subprocesses, real databases.
 
-`pg_stack`: uvicorn running `services.api.production:create_production_app`, a `celery worker`,
+`pg_stack`: uvicorn running `services.composition:create_production_app`, a `celery worker`,
 Redis db 13 (flushed first) as broker and results, a scratch PostgreSQL database.
 `embedded_stack`: `markerflow serve` (SQLite database, SQLite broker) in a scratch data dir.
 Both use the stub pose detector, so synthetic videos are enough.
@@ -130,7 +130,7 @@ def pg_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[E2EStack]:
                 "-m",
                 "uvicorn",
                 "--factory",
-                "services.api.production:create_production_app",
+                "services.composition:create_production_app",
                 "--host",
                 "127.0.0.1",
                 "--port",

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from services.client import ApiError, Client
+from services.client import ApiResponseError, Client
 from tests.e2e.conftest import MAX_UPLOAD_BYTES, E2EStack
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 
-def _fails(call, status: int | tuple[int, ...]) -> ApiError:  # noqa: ANN001
-    with pytest.raises(ApiError) as info:
+def _fails(call, status: int | tuple[int, ...]) -> ApiResponseError:  # noqa: ANN001
+    with pytest.raises(ApiResponseError) as info:
         call()
     err = info.value
     expected = (status,) if isinstance(status, int) else status

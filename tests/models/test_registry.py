@@ -2,8 +2,7 @@ from pathlib import Path
 
 import pytest
 
-from models.registry import load_registry, parse_manifest, sha256_of
-from pipeline.errors import ModelAssetError
+from models.registry import RegistryError, load_registry, parse_manifest, sha256_of
 
 
 def test_manifest_lists_required_models() -> None:
@@ -26,7 +25,7 @@ def test_installed_assets_verify() -> None:
 
 
 def test_unknown_model_names_the_known_ones() -> None:
-    with pytest.raises(ModelAssetError, match="opencap-v0.3"):
+    with pytest.raises(RegistryError, match="opencap-v0.3"):
         load_registry().get("nope", kind="enhancer")
 
 
@@ -41,14 +40,14 @@ source = "local"
 license = "MIT"
 files = []
 """
-    with pytest.raises(ModelAssetError, match="teapot"):
+    with pytest.raises(RegistryError, match="teapot"):
         parse_manifest(text)
 
 
 def test_missing_file_says_how_to_fix(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("MARKERFLOW_MODELS_DIR", str(tmp_path))
     entry = load_registry().get("opencap-v0.3")
-    with pytest.raises(ModelAssetError, match="markerflow models fetch"):
+    with pytest.raises(RegistryError, match="markerflow models fetch"):
         entry.file("body/model.onnx")
 
 

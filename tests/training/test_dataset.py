@@ -6,9 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.accuracy import BENCH_SEED, AccuracyConfig
+from benchmarks.accuracy import AccuracyConfig
 from pipeline.markers import KEYPOINTS, ROOT
 from pipeline.synthetic.motions import COORDINATES
+from pipeline.synthetic.seeds import BENCH_SEED
 from training.dataset import DatasetConfig, plan_clips, split_of, synthesize_split
 from training.presets import PRESETS
 from training.procedural import ProceduralConfig, procedural_motion

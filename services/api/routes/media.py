@@ -25,7 +25,7 @@ from sqlalchemy.orm import Session
 from pipeline.errors import KeypointFileError
 from pipeline.markers import KEYPOINTS
 from pipeline.pose.keypoint_files import read_keypoints_npz
-from services.api.calibration import camera_names
+from services.api.calibration_check import camera_names
 from services.api.deps import (
     OwnedRun,
     OwnedTrial,

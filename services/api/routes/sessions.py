@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Response, status
 from fastapi.responses import StreamingResponse
 from sqlalchemy import exists, select
 
-from services.api.calibration import validate_calibration
+from services.api.calibration_check import validate_calibration
 from services.api.cleanup import delete_prefix, session_prefix
 from services.api.deps import CurrentUser, OwnedSession, PagingDep, SessionDep, StoreDep
 from services.api.download import session_zip_entries, stream_zip

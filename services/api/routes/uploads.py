@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import ClientDisconnect
 
-from services.api.calibration import camera_names
+from services.api.calibration_check import camera_names
 from services.api.deps import OwnedTrial, SessionDep, SettingsDep, StoreDep, db_lease
 from services.api.errors import ApiError
 from services.api.keypoint_probe import KeypointProbe, KeypointProbeError, probe_keypoints

@@ -1,5 +1,5 @@
 """The calibration document as the API takes it, strictly: every field typed and bounded,
-nothing else allowed. `services.api.calibration.validate_calibration` then checks what a
+nothing else allowed. `services.api.calibration_check.validate_calibration` then checks what a
 schema cannot say (R is a rotation, camera names are unique) with pipeline.camera.
 
 Camera names become file and folder names (uploads, pose outputs): a letter or digit, then

@@ -5,7 +5,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, computed_field
 
-from services.api.calibration import camera_names
+from services.api.calibration_check import camera_names
 from services.api.schemas.calibration import CalibrationDoc
 from services.api.schemas.common import Id, PublicModel
 

@@ -11,8 +11,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from services.api.app import create_app
-from services.api.dispatch import RecordingDispatcher
 from services.db.migrate import upgrade_head
+from services.queue_contract import RecordingDispatcher
 from services.settings import Settings
 from services.storage import LocalArtifactStore
 from tests.scratch_db import Backend, scratch_database

@@ -1,10 +1,10 @@
 from __future__ import annotations
 
-from services.api.dispatch import RecordingDispatcher
 from services.db import capture, runs
 from services.db.engine import session_scope
 from services.db.enums import StepName, StepStatus, TrialStatus
 from services.db.tables import Run, Trial
+from services.queue_contract import RecordingDispatcher
 from tests.services.api.factory import API, Account, Api
 
 

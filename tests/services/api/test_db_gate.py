@@ -15,7 +15,7 @@ import pytest
 
 from services.api.app import create_app
 from services.api.db_gate import API_THREADS, DbGate
-from services.api.dispatch import RecordingDispatcher
+from services.queue_contract import RecordingDispatcher
 from services.settings import Settings
 from services.storage import LocalArtifactStore
 from tests.services.api.factory import API, Account, Api, video_bytes

@@ -3,11 +3,11 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 
 from services.api.app import create_app
-from services.api.dispatch import RecordingDispatcher
 from services.db import capture, runs
 from services.db.engine import session_scope
 from services.db.enums import StepName, StepStatus, TrialStatus
 from services.db.tables import Run, Trial
+from services.queue_contract import RecordingDispatcher
 from services.settings import Settings
 from services.storage import LocalArtifactStore
 from tests.services.api.factory import API, Account, Api

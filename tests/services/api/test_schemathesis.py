@@ -19,10 +19,10 @@ from schemathesis.config import SchemathesisConfig
 from schemathesis.generation import GenerationMode
 
 from services.api.app import create_app
-from services.api.dispatch import RecordingDispatcher
 from services.db import accounts
 from services.db.engine import session_scope
 from services.db.migrate import upgrade_head
+from services.queue_contract import RecordingDispatcher
 from services.settings import Settings
 
 SEED = 20261217

@@ -17,7 +17,7 @@ from services.db.migrate import upgrade_head
 from services.db.tables import Artifact, Run
 from services.settings import Settings
 from services.storage import LocalArtifactStore
-from services.worker.dispatch import CeleryDispatcher
+from services.worker.celery_dispatcher import CeleryDispatcher
 from services.worker.embedded import WorkerProcess
 from tests.scratch_db import Backend, scratch_database
 

@@ -11,16 +11,16 @@ from pathlib import Path
 import pytest
 
 from pipeline.errors import PipelineError
-from services.api.dispatch import DispatchError
 from services.db import capture
 from services.db.engine import session_scope
 from services.db.enums import TrialKind
 from services.db.migrate import upgrade_head
 from services.db.tables import CaptureSession, Upload
+from services.queue_contract import DispatchError
 from services.settings import Settings
 from services.storage import LocalArtifactStore, run_prefix
+from services.worker.celery_dispatcher import CeleryDispatcher
 from services.worker.context import load_run_context
-from services.worker.dispatch import CeleryDispatcher
 from tests.scratch_db import scratch_database
 from tests.services.worker import scene
 

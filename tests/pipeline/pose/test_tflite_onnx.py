@@ -15,10 +15,10 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 
-from models.converted import CONVERSIONS
 from models.registry import load_registry
-from models.tflite_onnx import CONVERTER_VERSION, TfliteConversionError, convert_tflite
 from pipeline.pose.blazepose_roi import frame_rois, preprocess_rois
+from pipeline.pose.conversions import CONVERSIONS
+from pipeline.pose.tflite_onnx import CONVERTER_VERSION, TfliteConversionError, convert_tflite
 from tests.demo_videos import demo_frames
 
 litert = pytest.importorskip("ai_edge_litert.interpreter")

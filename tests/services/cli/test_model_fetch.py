@@ -5,11 +5,11 @@ from pathlib import Path
 import pytest
 
 import models.registry
-from models.fetch import fetch_all
 from models.registry import load_registry, parse_manifest, sha256_of
-from models.tflite_onnx import CONVERTER_VERSION
 from pipeline.errors import ModelAssetError
 from pipeline.pose.cards import get_detector_model, get_pose_model
+from pipeline.pose.tflite_onnx import CONVERTER_VERSION
+from services.cli.model_fetch import fetch_all
 
 
 def _wheel(tmp_path: Path, payload: bytes) -> Path:

@@ -1,7 +1,7 @@
 """Models that `markerflow models fetch` converts to ONNX and registers as cards.
 
 MediaPipe ships BlazePose as TFLite; fetch installs the checked ``.tflite`` files under
-``assets_root()/<name>/<version>/``, converts them (:mod:`models.tflite_onnx`) and registers
+``assets_root()/<name>/<version>/``, converts them (:mod:`pipeline.pose.tflite_onnx`) and registers
 the ONNX as a pose or person-detector card (:mod:`pipeline.pose.cards`), recording the
 license, the attribution, the source file's sha256 and the converter's version.
 """
@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Final
 
 from models.registry import ModelEntry, assets_root
-from models.tflite_onnx import CONVERTER_VERSION, TfliteConversionError, convert_tflite
 from pipeline.pose.blazepose_decoding import SMALL_TOE_RULE
 from pipeline.pose.cards import (
     CARD_FILE,
@@ -29,6 +28,7 @@ from pipeline.pose.cards import (
 )
 from pipeline.pose.layouts import BLAZEPOSE_33
 from pipeline.pose.onnx_sessions import inspect_session
+from pipeline.pose.tflite_onnx import CONVERTER_VERSION, TfliteConversionError, convert_tflite
 
 AnyCard = PoseModelCard | DetectorCard
 

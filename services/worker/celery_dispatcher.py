@@ -14,9 +14,9 @@ from kombu.exceptions import OperationalError as KombuOperationalError
 from kombu.utils.url import maybe_sanitize_url
 from sqlalchemy.exc import SQLAlchemyError
 
-from services.api.dispatch import DispatchError
 from services.db.engine import session_scope
 from services.db.errors import NotFoundError
+from services.queue_contract import DispatchError
 from services.settings import Settings, get_settings
 from services.worker.app import create_celery
 from services.worker.orchestration import canvases, plan_run
@@ -46,7 +46,7 @@ PUBLISH_ERRORS = _publish_errors()
 
 
 class CeleryDispatcher:
-    """Implements services.api.dispatch.Dispatcher over the Celery app of `settings`."""
+    """Implements services.queue_contract.Dispatcher over the Celery app of `settings`."""
 
     def __init__(self, app: Celery | None = None, *, settings: Settings | None = None) -> None:
         self.settings = settings or get_settings()

@@ -9,9 +9,9 @@ import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from models.converted import install_converted, needs_conversion
 from models.registry import ModelEntry, Registry, Source, sha256_of
 from pipeline.errors import ModelAssetError
+from pipeline.pose.conversions import install_converted, needs_conversion
 
 Progress = Callable[[str], None]
 

@@ -24,8 +24,8 @@ from typing import Any, Final
 
 import numpy as np
 
-from models.tflite_sparse import densify
 from pipeline.errors import ModelAssetError
+from pipeline.pose.tflite_sparse import densify
 
 #: Bump on any change of the ONNX it writes; recorded in every converted model's card.
 CONVERTER_VERSION: Final = "markerflow-tflite-onnx-1"

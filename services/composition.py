@@ -1,0 +1,56 @@
+"""Where the API and the workers are put together; neither package imports the other.
+
+`create_production_app` is the API as deployed (`uvicorn --factory
+services.composition:create_production_app`): runs go to Celery (Redis broker from
+MARKERFLOW_REDIS_URL); the schema is migrated by the separate `alembic upgrade head` step
+(docker-compose's `migrate` service), never here. `serve` is `markerflow serve`: the API and one
+embedded worker (services.worker.embedded) on this machine.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI
+
+from services.api.app import create_app
+from services.settings import Settings, get_settings
+
+log = logging.getLogger(__name__)
+
+
+def create_production_app() -> FastAPI:
+    from services.worker.celery_dispatcher import CeleryDispatcher
+
+    settings = get_settings()
+    return create_app(settings, dispatcher=CeleryDispatcher(settings=settings))
+
+
+def serve(host: str, port: int, settings: Settings | None = None) -> None:
+    """Migrate the database, start the worker, then serve the API until interrupted."""
+    import uvicorn
+
+    from services.db.migrate import upgrade_head
+    from services.storage import LocalArtifactStore
+    from services.worker.celery_dispatcher import CeleryDispatcher
+    from services.worker.health import QueueProbe
+    from services.worker.supervisor import WorkerSupervisor
+
+    settings = settings or get_settings()
+    settings.ensure_dirs()
+    upgrade_head(settings.database_url)
+    partials = LocalArtifactStore.from_settings(settings).remove_partials()
+    if partials:
+        log.warning(
+            "removed %d partial file(s) of writes cut short when serve last stopped", partials
+        )
+    supervisor = WorkerSupervisor(settings).start()
+    try:
+        app = create_app(
+            settings,
+            dispatcher=CeleryDispatcher(settings=settings),
+            health_probe=QueueProbe(settings, supervisor=supervisor),
+        )
+        uvicorn.run(app, host=host, port=port)
+    finally:
+        supervisor.stop()
