@@ -10,8 +10,10 @@ are skipped; the JSON files must all sit in one folder.
 
 from __future__ import annotations
 
+import contextlib
 import zipfile
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -78,31 +80,11 @@ def _json_members(zf: zipfile.ZipFile, where: str, limits: ZipLimits) -> list[zi
     return members
 
 
-def inspect_openpose_zip(
-    path: Path | str, limits: ZipLimits = ZipLimits(), sample_frames: int = 10
-) -> tuple[int, Layout]:
-    """``(frames, layout)`` of a zipped JSON folder, from its member list (every check
-    :func:`read_openpose_zip` makes on it) and its first ``sample_frames`` frames with
-    anybody in them, without inflating the rest (an upload may be gigabytes)."""
-    path = Path(path)
-    where = path.name
+@contextlib.contextmanager
+def _readable_zip(where: str) -> Iterator[None]:
+    """An archive zipfile cannot read as a KeypointFileError that names the upload."""
     try:
-        with zipfile.ZipFile(path) as zf:
-            members = _json_members(zf, where, limits)
-            names = [PurePosixPath(m.filename).name for m in members]
-            members = [members[i] for i in frame_order(names, where)]
-            sample, sample_names = [], []
-            for info in members:
-                with zf.open(info) as fh:
-                    data = fh.read(limits.max_member_bytes + 1)
-                if len(data) > limits.max_member_bytes:
-                    raise KeypointFileError(f"{where}: {info.filename} inflates past its limit")
-                people = parse_openpose_frame(data, f"{where}:{info.filename}")
-                if people:
-                    sample.append(people)
-                    sample_names.append(f"{where}:{info.filename}")
-                if len(sample) >= sample_frames:
-                    break
+        yield
     except (
         zipfile.BadZipFile,
         zipfile.LargeZipFile,
@@ -113,6 +95,32 @@ def inspect_openpose_zip(
         raise KeypointFileError(f"{where} is not a readable zip archive ({exc})") from exc
     except RuntimeError as exc:  # encrypted members
         raise KeypointFileError(f"{where}: {exc}; upload an unencrypted zip") from exc
+
+
+def inspect_openpose_zip(
+    path: Path | str, limits: ZipLimits = ZipLimits(), sample_frames: int = 10
+) -> tuple[int, Layout]:
+    """``(frames, layout)`` of a zipped JSON folder, from its member list (every check
+    :func:`read_openpose_zip` makes on it) and its first ``sample_frames`` frames with
+    anybody in them, without inflating the rest (an upload may be gigabytes)."""
+    path = Path(path)
+    where = path.name
+    with _readable_zip(where), zipfile.ZipFile(path) as zf:
+        members = _json_members(zf, where, limits)
+        names = [PurePosixPath(m.filename).name for m in members]
+        members = [members[i] for i in frame_order(names, where)]
+        sample, sample_names = [], []
+        for info in members:
+            with zf.open(info) as fh:
+                data = fh.read(limits.max_member_bytes + 1)
+            if len(data) > limits.max_member_bytes:
+                raise KeypointFileError(f"{where}: {info.filename} inflates past its limit")
+            people = parse_openpose_frame(data, f"{where}:{info.filename}")
+            if people:
+                sample.append(people)
+                sample_names.append(f"{where}:{info.filename}")
+            if len(sample) >= sample_frames:
+                break
     if not sample:
         raise KeypointFileError(f"{where}: nobody is detected in any of its {len(members)} frames")
     return len(members), openpose_frames(sample, sample_names, where).layout
@@ -129,29 +137,18 @@ def read_openpose_zip(
     :func:`~pipeline.pose.keypoint_files.read_openpose_json` reads a folder)."""
     path = Path(path)
     where = path.name
-    try:
-        with zipfile.ZipFile(path) as zf:
-            members = _json_members(zf, where, limits)
-            names = [PurePosixPath(m.filename).name for m in members]
-            members = [members[i] for i in frame_order(names, where)]
-            frames, total = [], 0
-            for info in members:
-                # The declared size may lie: inflate at most one byte past the limit.
-                with zf.open(info) as fh:
-                    data = fh.read(limits.max_member_bytes + 1)
-                total += len(data)
-                if len(data) > limits.max_member_bytes or total > limits.max_total_bytes:
-                    raise KeypointFileError(f"{where}: {info.filename} inflates past its limit")
-                frames.append(parse_openpose_frame(data, f"{where}:{info.filename}"))
-    except (
-        zipfile.BadZipFile,
-        zipfile.LargeZipFile,
-        zlib.error,
-        NotImplementedError,
-        EOFError,
-    ) as exc:
-        raise KeypointFileError(f"{where} is not a readable zip archive ({exc})") from exc
-    except RuntimeError as exc:  # encrypted members
-        raise KeypointFileError(f"{where}: {exc}; upload an unencrypted zip") from exc
+    with _readable_zip(where), zipfile.ZipFile(path) as zf:
+        members = _json_members(zf, where, limits)
+        names = [PurePosixPath(m.filename).name for m in members]
+        members = [members[i] for i in frame_order(names, where)]
+        frames, total = [], 0
+        for info in members:
+            # The declared size may lie: inflate at most one byte past the limit.
+            with zf.open(info) as fh:
+                data = fh.read(limits.max_member_bytes + 1)
+            total += len(data)
+            if len(data) > limits.max_member_bytes or total > limits.max_total_bytes:
+                raise KeypointFileError(f"{where}: {info.filename} inflates past its limit")
+            frames.append(parse_openpose_frame(data, f"{where}:{info.filename}"))
     names = [f"{where}:{m.filename}" for m in members]
     return openpose_frames(frames, names, str(path), layout, fps, tracking)
