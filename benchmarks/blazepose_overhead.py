@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.pose_overhead import per_frame_ms
 from models.registry import assets_root
 from pipeline.pose.blazepose import BlazePoseConfig, BlazePoseEstimator
 from pipeline.pose.blazepose_roi import frame_rois, preprocess_rois
@@ -90,8 +91,5 @@ def run(
         "threads": threads,
         "flip_test": False,
         "providers": pose.get_providers(),
-        "full_ms_per_frame": 1000 * full / n_frames,
-        "inference_ms_per_frame": 1000 * raw / n_frames,
-        "pre_post_ms_per_frame": 1000 * (full - raw) / n_frames,
-        "overhead_ratio": full / raw,
+        **per_frame_ms(full, raw, n_frames),
     }

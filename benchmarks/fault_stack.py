@@ -22,7 +22,7 @@ import httpx
 from services.client import Client
 from services.db import accounts
 from services.db.engine import session_scope
-from services.processes import LoggedProcess
+from services.processes import LoggedProcess, pid_alive
 from services.settings import Settings
 
 SECRET = "faults-bench-secret-not-the-default"
@@ -50,14 +50,6 @@ def wait_for(check: Callable[[], bool], timeout_s: float, what: str) -> float:
             return time.monotonic() - start
         time.sleep(0.1)
     raise TimeoutError(f"{what} did not happen within {timeout_s} s")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 class PrivateRedis:
@@ -177,7 +169,7 @@ class ServeStack:
         self.serve.stop()  # closes the log; the group is gone already
         self.serve = None
         wait_for(
-            lambda: self.worker_pid() is None or not _alive(self.worker_pid() or 0),
+            lambda: self.worker_pid() is None or not pid_alive(self.worker_pid() or 0),
             15,
             "the worker to die with serve",
         )

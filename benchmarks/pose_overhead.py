@@ -105,6 +105,13 @@ def run(
         "threads": threads,
         "flip_test": flip_test,
         "providers": session.get_providers(),
+        **per_frame_ms(full, bare, n_frames),
+    }
+
+
+def per_frame_ms(full: float, bare: float, n_frames: int) -> dict[str, float]:
+    """Whole estimator vs bare inference, per frame: both, what pre/post adds, and the ratio."""
+    return {
         "full_ms_per_frame": 1000 * full / n_frames,
         "inference_ms_per_frame": 1000 * bare / n_frames,
         "pre_post_ms_per_frame": 1000 * (full - bare) / n_frames,

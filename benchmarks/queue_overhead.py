@@ -21,7 +21,8 @@ from pathlib import Path
 
 import httpx
 
-from benchmarks import service
+from benchmarks.service_queue import measure_overhead
+from benchmarks.service_stack import ServiceBenchConfig, seed_stack, start_api, start_worker
 
 
 def main() -> None:
@@ -44,10 +45,8 @@ def main() -> None:
         )
         settings.ensure_dirs()
         upgrade_head(url)
-        config = service.ServiceBenchConfig(
-            overhead_trials=args.trials, batch_trials=1, seed_sessions=0
-        )
-        seeded = service._seed(url, settings, config, tmp)
+        config = ServiceBenchConfig(overhead_trials=args.trials, batch_trials=1, seed_sessions=0)
+        seeded = seed_stack(url, settings, config, tmp)
         dispose_engines(url)
         extra = {
             "MARKERFLOW_SECRET_KEY": secret,
@@ -64,14 +63,14 @@ def main() -> None:
         finally:
             os.environ.clear()
             os.environ.update(saved)
-        api, base = service._start_api(env, tmp)
+        api, base = start_api(env, tmp)
         procs.append(api)
-        worker = service._start_worker(settings, env, tmp, 1)
+        worker = start_worker(settings, env, tmp, 1)
         procs.append(worker)
         headers = {"Authorization": f"Bearer {seeded.token}"}
         with httpx.Client(base_url=base, headers=headers, timeout=60.0) as client:
             trials = [seeded.static_trial, *seeded.dynamic_trials][: args.trials]
-            result = service.measure_overhead(client, trials, worker, config)
+            result = measure_overhead(client, trials, worker, config)
         result["broker"] = "redis" if args.redis else "embedded SQLite"
         result["load_avg"] = os.getloadavg()
         print(json.dumps(result, indent=2))

@@ -58,3 +58,12 @@ class LoggedProcess:
             pass
         self.proc.wait(timeout=10)
         self._log.close()
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this id still exists (signal 0 checks without sending)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True

@@ -22,7 +22,8 @@ def service(
 ) -> None:
     """GET latency at 50/200 clients, 1 GB upload MB/s and API peak RSS, queue overhead per
     trial and batch trials/min with 1 vs 2 worker processes, against a local stack."""
-    from benchmarks.service import ServiceBenchConfig, run, summary
+    from benchmarks.service import run, summary
+    from benchmarks.service_stack import ServiceBenchConfig
 
     config = ServiceBenchConfig.quick_config() if quick else ServiceBenchConfig()
     with console.status("starting a local API and worker") as status:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-from benchmarks.service import ENDPOINTS, MB, ServiceBenchConfig, run, summary
+from benchmarks.service import run, summary
+from benchmarks.service_stack import ENDPOINTS, MB, ServiceBenchConfig
 
 
 def _positive(x: float) -> bool:

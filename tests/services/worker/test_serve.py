@@ -13,6 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
+from services.processes import pid_alive
 from tests.services.worker.conftest import SECRET, wait_for
 
 pytestmark = pytest.mark.slow
@@ -31,14 +32,6 @@ def _healthy(url: str) -> bool:
         return httpx.get(url, timeout=1.0).status_code == 200
     except httpx.HTTPError:
         return False
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def test_serve_runs_the_api_and_a_worker_and_stops_both(tmp_path: Path) -> None:
@@ -60,15 +53,15 @@ def test_serve_runs_the_api_and_a_worker_and_stops_both(tmp_path: Path) -> None:
         wait_for(lambda: _healthy(f"http://127.0.0.1:{port}/api/v1/health"), 60, "the API")
         wait_for(pidfile.is_file, 30, "the worker's pidfile")
         worker_pid = int(pidfile.read_text())
-        assert _alive(worker_pid)
+        assert pid_alive(worker_pid)
         assert (tmp_path / "data" / "markerflow.db").is_file()  # migrated
 
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=40) == 0, (tmp_path / "serve.log").read_text()[-3000:]
         deadline = time.monotonic() + 10
-        while _alive(worker_pid) and time.monotonic() < deadline:
+        while pid_alive(worker_pid) and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert not _alive(worker_pid)
+        assert not pid_alive(worker_pid)
     finally:
         if proc.poll() is None:
             proc.kill()

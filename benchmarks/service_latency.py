@@ -1,0 +1,123 @@
+"""`bench service` 1: GET latency p50/p99 of a few read endpoints under concurrent clients."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import Counter
+from typing import Any
+
+import aiohttp
+import numpy as np
+
+from benchmarks.service_stack import ServiceBenchConfig
+
+# --- 1. latency ---
+
+
+def _pct(values: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(values), q))
+
+
+async def _hammer(
+    client: aiohttp.ClientSession, path: str, clients: int, per_client: int, budget_s: float
+) -> dict[str, Any]:
+    """`clients` coroutines, each sending `per_client` GETs of `path` one after another
+    (none started after `budget_s`). Latencies are of the 200 responses only."""
+
+    async def get() -> tuple[int, str]:
+        async with client.get(path) as r:
+            return r.status, await r.text()
+
+    # Warm-up: open the connections and touch the code path.
+    await asyncio.gather(*(get() for _ in range(clients)), return_exceptions=True)
+    latencies: list[float] = []
+    errors: Counter[str] = Counter()
+    first_error: list[str] = []
+    deadline = time.perf_counter() + budget_s
+
+    async def one_client() -> None:
+        for _ in range(per_client):
+            if time.perf_counter() > deadline:
+                errors["not_sent_budget"] += 1
+                continue
+            t0 = time.perf_counter()
+            try:
+                status, text = await get()
+            except (aiohttp.ClientError, TimeoutError) as exc:
+                errors[type(exc).__name__] += 1
+                continue
+            if status != 200:
+                errors[str(status)] += 1
+                first_error[:] = first_error or [text[:300]]
+                continue
+            latencies.append(time.perf_counter() - t0)
+
+    t0 = time.perf_counter()
+    await asyncio.gather(*(one_client() for _ in range(clients)))
+    elapsed = time.perf_counter() - t0
+    return {  # None: no request succeeded (see error_kinds)
+        "p50_ms": _pct(latencies, 50) * 1e3 if latencies else None,
+        "p99_ms": _pct(latencies, 99) * 1e3 if latencies else None,
+        "requests": len(latencies),
+        "errors": sum(v for k, v in errors.items() if k != "not_sent_budget"),
+        "error_kinds": dict(errors),
+        "first_error": first_error[0] if first_error else None,
+        "rps": len(latencies) / elapsed,
+    }
+
+
+async def _drain(client: aiohttp.ClientSession, probe: str, timeout_s: float) -> bool:
+    """Wait until an authenticated GET is answered promptly again, so requests left queued in
+    the API by the previous measurement do not count against the next one."""
+    deadline = time.perf_counter() + timeout_s
+    while time.perf_counter() < deadline:
+        try:
+            async with client.get(probe, timeout=aiohttp.ClientTimeout(total=5.0)) as r:
+                if r.status == 200:
+                    return True
+        except (aiohttp.ClientError, TimeoutError):
+            pass
+        await asyncio.sleep(1.0)
+    return False
+
+
+async def _latency_level(
+    base: str, token: str, paths: dict[str, str], clients: int, config: ServiceBenchConfig
+) -> dict[str, dict[str, Any]]:
+    # aiohttp, not httpx: on 2 shared cores httpx's client spent about twice the API's CPU,
+    # so the latencies measured mostly the load generator.
+    connector = aiohttp.TCPConnector(limit=clients, keepalive_timeout=120)
+    async with aiohttp.ClientSession(
+        base_url=base,
+        headers={"Authorization": f"Bearer {token}"},
+        connector=connector,
+        timeout=aiohttp.ClientTimeout(total=config.request_timeout_s),
+    ) as client:
+        out: dict[str, dict[str, Any]] = {}
+        drain_s = 2 * config.request_timeout_s
+        for name, path in paths.items():
+            if not await _drain(client, paths["run"], drain_s):
+                # Still stalled by the last endpoint's requests: record, do not wait forever.
+                out[name] = {
+                    "p50_ms": None,
+                    "p99_ms": None,
+                    "requests": 0,
+                    "errors": 0,
+                    "error_kinds": {"api_stalled": 1},
+                    "first_error": f"the API did not answer GET {paths['run']} in {drain_s} s",
+                    "rps": 0.0,
+                }
+                continue
+            out[name] = await _hammer(
+                client, path, clients, config.requests_per_client, config.latency_budget_s
+            )
+        return out
+
+
+def measure_latency(
+    base: str, token: str, paths: dict[str, str], config: ServiceBenchConfig
+) -> dict[str, dict[str, dict[str, float]]]:
+    return {
+        str(c): asyncio.run(_latency_level(base, token, paths, c, config)) for c in config.clients
+    }

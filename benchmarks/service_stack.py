@@ -1,0 +1,232 @@
+"""`bench service`'s stack: its config and constants, the seeded database, and the API and
+worker subprocesses on 127.0.0.1."""
+
+from __future__ import annotations
+
+import socket
+import sys
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from services.processes import LoggedProcess
+
+MB = 1_000_000
+GIB = 1024**3
+API = "/api/v1"
+ENDPOINTS = ("health", "sessions", "run", "trial_runs")
+SEED = 3
+RATE_HZ = 60.0
+READY_MARK = " ready."
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class ServiceBenchConfig:
+    quick: bool = False
+    clients: tuple[int, ...] = (50, 200)
+    #: The latency is measured against the API run as this many uvicorn processes, in turn.
+    api_processes: tuple[int, ...] = (1, 2)
+    #: Requests each client sends to each endpoint (bounded, so the run is bounded).
+    requests_per_client: int = 10
+    #: Per endpoint and level: clients send no new request after this many seconds, and one
+    #: request gives up after `request_timeout_s` (counted as an error), so a run is bounded.
+    latency_budget_s: float = 60.0
+    request_timeout_s: float = 60.0
+    upload_bytes: int = GIB
+    #: Trials timed one at a time for the queue overhead: the session's static, then dynamics.
+    overhead_trials: int = 3
+    batch_trials: int = 6
+    motion: str = "squat"
+    duration_s: float = 2.0
+    #: Extra sessions (each with 2 trials and a queued run) so the list endpoints have rows.
+    seed_sessions: int = 4
+    #: None: a scratch SQLite file; else a migrated-on-the-spot database URL (e.g. PostgreSQL).
+    database_url: str | None = None
+    timeout_s: float = 600.0
+    env: dict[str, str] = field(default_factory=dict)
+    #: Keep the database, logs and uploads here (default: a temporary folder, removed).
+    workdir: Path | None = None
+
+    @classmethod
+    def quick_config(cls) -> ServiceBenchConfig:
+        return cls(
+            quick=True,
+            requests_per_client=3,
+            latency_budget_s=10.0,
+            request_timeout_s=15.0,
+            upload_bytes=200 * MB,
+            overhead_trials=2,
+            batch_trials=3,
+        )
+
+
+@dataclass
+class Seeded:
+    token: str
+    static_trial: int
+    dynamic_trials: list[int]
+    upload_trial: int
+    any_trial: int
+    any_run: int
+
+
+def seed_stack(url: str, settings: Any, config: ServiceBenchConfig, tmp: Path) -> Seeded:
+    """A user with a token; a session (static + dynamic trials, keypoint uploads, no runs) to
+    process; `seed_sessions` more sessions with trials and queued runs; a trial to upload to."""
+    from pipeline.camera import cameras_to_dict
+    from pipeline.enhancer import DEFAULT_ENHANCER
+    from pipeline.synthetic.trials import synthesize_trial
+    from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
+    from services.db import accounts, capture, runs, subjects
+    from services.db.engine import session_scope
+    from services.db.enums import TrialKind, TrialStatus, UploadKind
+    from services.storage import LocalArtifactStore, upload_key
+
+    store = LocalArtifactStore.from_settings(settings)
+    cams = fixed_pair()
+    calibration = cameras_to_dict(cams)
+    static = synthesize_trial("static", SEED, rate_hz=RATE_HZ)
+    dynamic = synthesize_trial(config.motion, SEED, rate_hz=RATE_HZ, duration_s=config.duration_s)
+    n_dynamic = max(config.batch_trials, config.overhead_trials - 1, 1)
+    files = {
+        kind: [
+            write_keypoint_upload(
+                trial.keypoints_clean, cam, tmp / f"{kind}_{cam.name}.npz", "synthetic"
+            )
+            for cam in cams
+        ]
+        for kind, trial in (("static", static), ("dynamic", dynamic))
+    }
+    with session_scope(url) as db:
+        user, issued = accounts.create_user_with_token(
+            db, email=f"bench-{uuid.uuid4().hex[:8]}@x.org"
+        )
+        subject = subjects.create_subject(
+            db,
+            owner_id=user.id,
+            name="synthetic",
+            height_m=static.subject.height_m,
+            mass_kg=static.subject.mass_kg,
+        )
+
+        def session() -> Any:
+            return capture.create_session(
+                db, owner_id=user.id, subject_id=subject.id, calibration=calibration
+            )
+
+        def trial_with_uploads(sess: Any, name: str, kind: TrialKind) -> Any:
+            row = capture.create_trial(db, sess, name=name, kind=kind)
+            for cam, src in zip(cams, files[kind.value], strict=True):
+                key = upload_key(sess.id, row.id, uuid.uuid4(), UploadKind.KEYPOINTS)
+                stored = store.put_file(key, src)
+                capture.add_upload(
+                    db,
+                    row,
+                    camera=cam.name,
+                    kind=UploadKind.KEYPOINTS,
+                    filename=src.name,
+                    storage_key=key,
+                    size_bytes=stored.size,
+                    sha256=stored.sha256,
+                )
+            capture.set_trial_status(db, row, TrialStatus.UPLOADED)
+            return row
+
+        main = session()
+        static_row = trial_with_uploads(main, "static", TrialKind.STATIC)
+        dyn = [trial_with_uploads(main, f"dyn{i}", TrialKind.DYNAMIC) for i in range(n_dynamic)]
+        any_trial = any_run = 0
+        settings_ = {"enhancer": DEFAULT_ENHANCER, "filter_cutoff_hz": 12.0}
+        settings_["cameras"] = [c.name for c in cams]
+        for s in range(config.seed_sessions):
+            sess = session()
+            for i, kind in enumerate((TrialKind.STATIC, TrialKind.DYNAMIC)):
+                row = trial_with_uploads(sess, f"seed{s}_{i}", kind)
+                run = runs.create_run(
+                    db,
+                    row,
+                    pipeline_version="bench",
+                    model_versions={"enhancer": {"name": DEFAULT_ENHANCER}},
+                    settings=settings_,
+                )
+                capture.set_trial_status(db, row, TrialStatus.QUEUED)
+                db.flush()
+                any_trial, any_run = row.id, run.id
+        upload_sess = session()
+        upload_row = capture.create_trial(db, upload_sess, name="upload", kind=TrialKind.DYNAMIC)
+        db.flush()
+        return Seeded(
+            token=issued.plaintext,
+            static_trial=static_row.id,
+            dynamic_trials=[t.id for t in dyn],
+            upload_trial=upload_row.id,
+            any_trial=any_trial,
+            any_run=any_run,
+        )
+
+
+# --- processes ---
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_ready(check: Callable[[], bool], timeout_s: float, what: str, proc: LoggedProcess) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        proc.check_alive(what)
+        if check():
+            return
+        time.sleep(0.2)
+    raise RuntimeError(f"{what} not ready after {timeout_s} s:\n{proc.tail()}")
+
+
+def start_worker(settings: Any, env: dict[str, str], tmp: Path, concurrency: int) -> LoggedProcess:
+    from services.worker.embedded import worker_command
+
+    log = tmp / f"worker{concurrency}.log"
+    cmd = worker_command(concurrency=concurrency, loglevel="INFO", pidfile=None)
+    cmd[cmd.index("--hostname") + 1] = f"bench{concurrency}-{uuid.uuid4().hex[:6]}@%h"
+    proc = LoggedProcess(cmd, env, log)
+    wait_ready(lambda: READY_MARK in log.read_text(errors="replace"), 120, "the worker", proc)
+    return proc
+
+
+def start_api(env: dict[str, str], tmp: Path, processes: int = 1) -> tuple[LoggedProcess, str]:
+    port = free_port()
+    cmd = [sys.executable, "-m", "uvicorn", "--factory"]
+    cmd += ["services.composition:create_production_app", "--host", "127.0.0.1"]
+    cmd += ["--port", str(port), "--log-level", "warning", "--no-access-log"]
+    if processes > 1:
+        cmd += ["--workers", str(processes)]
+    # Longer than any gap in the load, so no idle keep-alive connection is closed under a
+    # client that is about to reuse it (uvicorn's default is 5 s).
+    cmd += ["--timeout-keep-alive", "120"]
+    proc = LoggedProcess(cmd, env, tmp / f"api{processes}.log")
+    base = f"http://127.0.0.1:{port}"
+
+    def healthy() -> bool:
+        try:
+            return httpx.get(f"{base}{API}/health", timeout=2.0).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    wait_ready(healthy, 60, "the API", proc)
+    return proc, base
+
+
+def proc_status_kb(pid: int, key: str) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith(f"{key}:"):
+            return int(line.split()[1])
+    raise RuntimeError(f"no {key} in /proc/{pid}/status")
