@@ -13,12 +13,19 @@ from pathlib import Path
 from typing import Literal
 
 import psycopg
+import pytest
 from psycopg import sql
 from sqlalchemy.engine import make_url
 
 from services.db.engine import dispose_engines
+from services.db.migrate import upgrade_head
 
 Backend = Literal["sqlite", "postgresql"]
+#: Database tests run on both: SQLite always, PostgreSQL as an integration test.
+BACKENDS = [
+    pytest.param("sqlite", id="sqlite"),
+    pytest.param("postgresql", id="postgresql", marks=pytest.mark.integration),
+]
 
 # A database that already exists on the server, used only to CREATE/DROP scratch ones;
 # MARKERFLOW_TEST_POSTGRES_URL overrides it.
@@ -60,3 +67,11 @@ def scratch_database(
             conn.execute(
                 sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(name))
             )
+
+
+@contextmanager
+def migrated_database(backend: Backend, *, directory: Path) -> Iterator[str]:
+    """A scratch database (see scratch_database) built by `upgrade_head`."""
+    with scratch_database(backend, directory=directory) as url:
+        upgrade_head(url)
+        yield url

@@ -7,15 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from tests.scratch_db import Backend, scratch_database
+from tests.scratch_db import BACKENDS, Backend, scratch_database
 
 
-@pytest.fixture(
-    params=[
-        pytest.param("sqlite", id="sqlite"),
-        pytest.param("postgresql", id="postgresql", marks=pytest.mark.integration),
-    ]
-)
+@pytest.fixture(params=BACKENDS)
 def empty_database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     backend: Backend = request.param
     with scratch_database(backend, directory=tmp_path) as url:

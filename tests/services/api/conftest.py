@@ -11,19 +11,13 @@ import pytest
 from fastapi.testclient import TestClient
 
 from services.api.app import create_app
-from services.db.migrate import upgrade_head
 from services.queue_contract import RecordingDispatcher
 from services.settings import Settings
 from services.storage import LocalArtifactStore
-from tests.scratch_db import Backend, scratch_database
+from tests.scratch_db import BACKENDS, Backend, migrated_database
 from tests.services.api.factory import Account, Api
 
 MAX_UPLOAD_BYTES = 64 * 1024
-
-BACKENDS = [
-    pytest.param("sqlite", id="sqlite"),
-    pytest.param("postgresql", id="postgresql", marks=pytest.mark.integration),
-]
 
 
 @pytest.fixture(scope="session", params=BACKENDS)
@@ -31,8 +25,7 @@ def database_url(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[str]:
     backend: Backend = request.param
-    with scratch_database(backend, directory=tmp_path_factory.mktemp("db")) as url:
-        upgrade_head(url)
+    with migrated_database(backend, directory=tmp_path_factory.mktemp("db")) as url:
         yield url
 
 

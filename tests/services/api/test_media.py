@@ -33,16 +33,9 @@ DEMO_VIDEOS = Path(__file__).resolve().parents[3] / "models/assets/pose2sim-demo
 
 
 @pytest.fixture
-def settings(tmp_path: Path, database_url: str) -> Settings:
+def settings(settings: Settings) -> Settings:
     # The demo videos are up to 1.8 MB; conftest's 64 KiB limit is for the upload tests.
-    return Settings(
-        environment="test",
-        data_dir=tmp_path / "data",
-        database_url=database_url,
-        artifacts_dir=tmp_path / "store",
-        max_upload_bytes=8 * 1024 * 1024,
-        secret_key="test-secret-not-default",
-    )
+    return settings.model_copy(update={"max_upload_bytes": 8 * 1024 * 1024})
 
 
 def _trial_with_videos(api: Api, who: Account, videos: dict[str, bytes]) -> int:

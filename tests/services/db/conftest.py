@@ -12,14 +12,8 @@ from sqlalchemy.orm import Session
 
 from services.db.accounts import create_user
 from services.db.engine import make_engine
-from services.db.migrate import upgrade_head
 from services.db.tables import User
-from tests.scratch_db import Backend, scratch_database
-
-BACKENDS = [
-    pytest.param("sqlite", id="sqlite"),
-    pytest.param("postgresql", id="postgresql", marks=pytest.mark.integration),
-]
+from tests.scratch_db import BACKENDS, Backend, migrated_database
 
 
 @pytest.fixture(scope="session", params=BACKENDS)
@@ -27,8 +21,7 @@ def database_url(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[str]:
     backend: Backend = request.param
-    with scratch_database(backend, directory=tmp_path_factory.mktemp("db")) as url:
-        upgrade_head(url)
+    with migrated_database(backend, directory=tmp_path_factory.mktemp("db")) as url:
         yield url
 
 
