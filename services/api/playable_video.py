@@ -18,6 +18,7 @@ from pathlib import Path, PurePosixPath
 
 import cv2
 
+from services.api.probe import opened_video
 from services.storage import ArtifactStore
 
 #: fourcc codes (as OpenCV reports them, lower-cased) browsers decode.
@@ -50,13 +51,10 @@ class PlayableFile:
 
 def fourcc(path: Path) -> str:
     """The video's codec as OpenCV names it, lower-cased ('' if it cannot be opened)."""
-    capture = cv2.VideoCapture(str(path))
-    try:
-        if not capture.isOpened():
+    with opened_video(path) as capture:
+        if capture is None:
             return ""
         code = int(capture.get(cv2.CAP_PROP_FOURCC))
-    finally:
-        capture.release()
     return code.to_bytes(4, "little").decode("latin-1").strip("\x00 ").lower()
 
 
@@ -82,11 +80,8 @@ def _ffmpeg() -> str | None:
 
 
 def _source_fps(source: Path) -> float:
-    capture = cv2.VideoCapture(str(source))
-    try:
-        fps = capture.get(cv2.CAP_PROP_FPS) if capture.isOpened() else 0.0
-    finally:
-        capture.release()
+    with opened_video(source) as capture:
+        fps = capture.get(cv2.CAP_PROP_FPS) if capture is not None else 0.0
     if not fps > 0:
         raise TranscodeError(f"{source.name}: OpenCV cannot read its frame rate")
     return fps
@@ -115,27 +110,27 @@ def _transcode_h264(ffmpeg: str, source: Path, target: Path) -> None:
 
 
 def _transcode_vp8(source: Path, target: Path) -> None:
-    capture = cv2.VideoCapture(str(source))
-    if not capture.isOpened():
-        raise TranscodeError(f"{source.name}: OpenCV cannot open it")
-    fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
-    size = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
-    writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*"VP80"), fps, size)
-    try:
-        if not writer.isOpened():
-            raise TranscodeError("OpenCV cannot write VP8 WebM here")
-        frames = 0
-        while True:
-            ok, frame = capture.read()
-            if not ok:
-                break
-            writer.write(frame)
-            frames += 1
-        if frames == 0:
-            raise TranscodeError(f"{source.name}: no frame decodes")
-    finally:
-        writer.release()
-        capture.release()
+    with opened_video(source) as capture:
+        if capture is None:
+            raise TranscodeError(f"{source.name}: OpenCV cannot open it")
+        fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
+        width = int(capture.get(cv2.CAP_PROP_FRAME_WIDTH))
+        size = (width, int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+        writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*"VP80"), fps, size)
+        try:
+            if not writer.isOpened():
+                raise TranscodeError("OpenCV cannot write VP8 WebM here")
+            frames = 0
+            while True:
+                ok, frame = capture.read()
+                if not ok:
+                    break
+                writer.write(frame)
+                frames += 1
+            if frames == 0:
+                raise TranscodeError(f"{source.name}: no frame decodes")
+        finally:
+            writer.release()
 
 
 def _lock_for(key: str) -> threading.Lock:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,11 +29,20 @@ class VideoProbe:
     height: int
 
 
-def probe_video(path: Path) -> VideoProbe:
-    """Open `path`, check it has a sane fps, frames and size, and decode its first frame."""
+@contextlib.contextmanager
+def opened_video(path: Path) -> Iterator[cv2.VideoCapture | None]:
+    """OpenCV's capture of `path` (None if it cannot be opened), released on exit."""
     capture = cv2.VideoCapture(str(path))
     try:
-        if not capture.isOpened():
+        yield capture if capture.isOpened() else None
+    finally:
+        capture.release()
+
+
+def probe_video(path: Path) -> VideoProbe:
+    """Open `path`, check it has a sane fps, frames and size, and decode its first frame."""
+    with opened_video(path) as capture:
+        if capture is None:
             raise VideoProbeError("not a readable video (corrupt, truncated or unknown format)")
         fps = float(capture.get(cv2.CAP_PROP_FPS))
         frame_count = capture.get(cv2.CAP_PROP_FRAME_COUNT)
@@ -50,5 +61,3 @@ def probe_video(path: Path) -> VideoProbe:
         return VideoProbe(
             fps=fps, frame_count=int(frame_count), width=int(width), height=int(height)
         )
-    finally:
-        capture.release()
