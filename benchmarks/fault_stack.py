@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -22,7 +21,7 @@ import httpx
 from services.client import Client
 from services.db import accounts
 from services.db.engine import session_scope
-from services.processes import LoggedProcess, pid_alive
+from services.processes import LoggedProcess, free_port, pid_alive
 from services.settings import Settings
 
 SECRET = "faults-bench-secret-not-the-default"
@@ -34,12 +33,6 @@ EXTRA_ENV = {
     "MARKERFLOW_WORKER_STATIC_WAIT_S": "1",
     "MARKERFLOW_WORKER_SQLITE_POLLING_INTERVAL_S": "0.1",
 }
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for(check: Callable[[], bool], timeout_s: float, what: str) -> float:

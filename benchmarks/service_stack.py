@@ -3,7 +3,6 @@ worker subprocesses on 127.0.0.1."""
 
 from __future__ import annotations
 
-import socket
 import sys
 import time
 import uuid
@@ -14,7 +13,7 @@ from typing import Any
 
 import httpx
 
-from services.processes import LoggedProcess
+from services.processes import LoggedProcess, free_port
 
 MB = 1_000_000
 GIB = 1024**3
@@ -173,12 +172,6 @@ def seed_stack(url: str, settings: Any, config: ServiceBenchConfig, tmp: Path) -
 
 
 # --- processes ---
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_ready(check: Callable[[], bool], timeout_s: float, what: str, proc: LoggedProcess) -> None:

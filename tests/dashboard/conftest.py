@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -27,6 +26,7 @@ from services.dashboard.mount import STATIC_DIR
 from services.db import accounts
 from services.db.engine import session_scope
 from services.db.migrate import upgrade_head
+from services.processes import free_port
 from tests.scratch_db import scratch_database
 
 REPO = Path(__file__).resolve().parents[2]
@@ -71,12 +71,6 @@ class Stack:
         text = self.log.read_text(errors="replace") if self.log.exists() else ""
         lines = [line for line in text.splitlines() if ".vtp" not in line]
         return "\n".join(lines)[-chars:]
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def _missing_prerequisite() -> str | None:
@@ -137,7 +131,7 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
             # The synthetic sessions' colored-disk videos are read by the stub detector.
             MARKERFLOW_DEFAULT_POSE="stub",
         )
-        port = _free_port()
+        port = free_port()
         log = tmp / "serve.log"
         with log.open("ab") as out:
             proc = subprocess.Popen(

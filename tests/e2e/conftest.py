@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import sys
 import time
 import uuid
@@ -33,7 +32,7 @@ from services.client import Client
 from services.db import accounts
 from services.db.engine import session_scope
 from services.db.migrate import upgrade_head
-from services.processes import LoggedProcess
+from services.processes import LoggedProcess, free_port
 from services.settings import Settings
 from services.worker.embedded import worker_command, worker_env
 from tests.scratch_db import scratch_database
@@ -53,12 +52,6 @@ EXTRA_ENV = {
 RUN_TIMEOUT_S = 240.0
 MAX_ROT_MEAN_DEG = 8.0
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for(check: Callable[[], bool], timeout_s: float, what: str, log: Path | None) -> None:

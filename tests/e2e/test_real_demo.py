@@ -20,14 +20,13 @@ import pytest
 from models.registry import load_registry
 from pipeline.io.mot import read_mot
 from services.cli.sample_cmd import DEMO_ENTRY, build_pose2sim_demo
-from services.processes import LoggedProcess
+from services.processes import LoggedProcess, free_port
 from services.settings import Settings
 from tests.e2e.conftest import (
     EXTRA_ENV,
     ROOT,
     E2EStack,
     _healthy,
-    free_port,
     markerflow_cmd,
     wait_for,
 )

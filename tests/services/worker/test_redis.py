@@ -4,7 +4,6 @@ restarted while a run is in the middle of a step and others are queued behind it
 from __future__ import annotations
 
 import shutil
-import socket
 import subprocess
 import time
 from collections.abc import Iterator
@@ -16,6 +15,7 @@ from sqlalchemy import select
 from services.db.engine import session_scope
 from services.db.enums import RunStatus, StepName, StepStatus, TrialKind
 from services.db.tables import Run, RunStep, Trial
+from services.processes import free_port
 from tests.scratch_db import scratch_database
 from tests.services.worker import scene
 from tests.services.worker.conftest import (
@@ -34,18 +34,12 @@ pytestmark = [
 ]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class RedisServer:
     """A redis-server whose queued messages survive a restart (append-only file)."""
 
     def __init__(self, directory: Path) -> None:
         self.directory = directory
-        self.port = _free_port()
+        self.port = free_port()
         self.proc: subprocess.Popen[bytes] | None = None
 
     @property

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -13,18 +12,12 @@ from pathlib import Path
 import httpx
 import pytest
 
-from services.processes import pid_alive
+from services.processes import free_port, pid_alive
 from tests.services.worker.conftest import SECRET, wait_for
 
 pytestmark = pytest.mark.slow
 
 SERVE = "import typer; from services.cli.serve_cmd import serve; typer.run(serve)"
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _healthy(url: str) -> bool:
@@ -35,7 +28,7 @@ def _healthy(url: str) -> bool:
 
 
 def test_serve_runs_the_api_and_a_worker_and_stops_both(tmp_path: Path) -> None:
-    port = _free_port()
+    port = free_port()
     env = {
         **os.environ,
         "MARKERFLOW_DATA_DIR": str(tmp_path / "data"),
