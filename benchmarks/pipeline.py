@@ -21,15 +21,14 @@ from pipeline.io.trc import read_trc
 from pipeline.metrics import kinematic_error
 from pipeline.process import ProcessConfig, process_session
 from pipeline.session import load_session
+from pipeline.synthetic.seeds import PIPELINE_BENCH_SEED
 from pipeline.synthetic.sessions import SessionConfig, truth_kinematics, write_session
-
-BENCH_SEED = 2_000_000
 
 
 @dataclass(frozen=True)
 class PipelineBenchConfig:
     quick: bool = False
-    seed: int = BENCH_SEED
+    seed: int = PIPELINE_BENCH_SEED
     #: Overrides of the presets (tests use a smaller session).
     motions: tuple[str, ...] = ()
     duration_s: float | None = None

@@ -45,6 +45,7 @@ def _unsafe(name: str) -> bool:
 
 
 def _json_members(zf: zipfile.ZipFile, where: str, limits: ZipLimits) -> list[zipfile.ZipInfo]:
+    """The archive's JSON frames in frame order, once its names and sizes pass the checks."""
     infos = zf.infolist()
     if len(infos) > limits.max_members:
         raise KeypointFileError(
@@ -77,7 +78,8 @@ def _json_members(zf: zipfile.ZipFile, where: str, limits: ZipLimits) -> list[zi
             f"{where} inflates past its limits ({limits.max_member_bytes} bytes a file, "
             f"{limits.max_total_bytes} in all)"
         )
-    return members
+    names = [PurePosixPath(m.filename).name for m in members]
+    return [members[i] for i in frame_order(names, where)]
 
 
 @contextlib.contextmanager
@@ -107,8 +109,6 @@ def inspect_openpose_zip(
     where = path.name
     with _readable_zip(where), zipfile.ZipFile(path) as zf:
         members = _json_members(zf, where, limits)
-        names = [PurePosixPath(m.filename).name for m in members]
-        members = [members[i] for i in frame_order(names, where)]
         sample, sample_names = [], []
         for info in members:
             with zf.open(info) as fh:
@@ -139,8 +139,6 @@ def read_openpose_zip(
     where = path.name
     with _readable_zip(where), zipfile.ZipFile(path) as zf:
         members = _json_members(zf, where, limits)
-        names = [PurePosixPath(m.filename).name for m in members]
-        members = [members[i] for i in frame_order(names, where)]
         frames, total = [], 0
         for info in members:
             # The declared size may lie: inflate at most one byte past the limit.

@@ -2,3 +2,5 @@
 
 #: Seeds from here on belong to benchmarks; enhancer training must never use them.
 BENCH_SEED = 1_000_000
+#: `bench pipeline` seeds its sessions from here on, apart from the other benchmarks' trials.
+PIPELINE_BENCH_SEED = 2_000_000
