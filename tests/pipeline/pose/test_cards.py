@@ -26,13 +26,6 @@ from services.cli.pose_cmd import add_detector, add_pose, parse_size
 SIZE = (96, 128)
 
 
-@pytest.fixture
-def models_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    root = tmp_path / "assets"
-    monkeypatch.setenv("MARKERFLOW_MODELS_DIR", str(root))
-    return root
-
-
 @pytest.fixture(scope="module")
 def onnx_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("onnx")
