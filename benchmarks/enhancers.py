@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.accuracy import BENCH_SEED, AccuracyConfig
+from benchmarks.accuracy import AccuracyConfig
 from models.registry import load_registry
 from pipeline.enhancer import EnhancerConfig, enhance, load_enhancer
 from pipeline.errors import PipelineError
@@ -32,6 +32,7 @@ from pipeline.metrics import kinematic_error
 from pipeline.opensim.ik import run_ik
 from pipeline.opensim.scaling import scale_model
 from pipeline.synthetic.motions import MOTIONS
+from pipeline.synthetic.seeds import BENCH_SEED
 from pipeline.synthetic.subjects import Subject
 from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories

@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -22,7 +21,7 @@ import httpx
 from services.client import Client
 from services.db import accounts
 from services.db.engine import session_scope
-from services.processes import LoggedProcess
+from services.processes import LoggedProcess, free_port, pid_alive
 from services.settings import Settings
 
 SECRET = "faults-bench-secret-not-the-default"
@@ -36,12 +35,6 @@ EXTRA_ENV = {
 }
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def wait_for(check: Callable[[], bool], timeout_s: float, what: str) -> float:
     """Seconds until `check()` held; TimeoutError naming `what` after `timeout_s`."""
     start = time.monotonic()
@@ -50,14 +43,6 @@ def wait_for(check: Callable[[], bool], timeout_s: float, what: str) -> float:
             return time.monotonic() - start
         time.sleep(0.1)
     raise TimeoutError(f"{what} did not happen within {timeout_s} s")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 class PrivateRedis:
@@ -177,7 +162,7 @@ class ServeStack:
         self.serve.stop()  # closes the log; the group is gone already
         self.serve = None
         wait_for(
-            lambda: self.worker_pid() is None or not _alive(self.worker_pid() or 0),
+            lambda: self.worker_pid() is None or not pid_alive(self.worker_pid() or 0),
             15,
             "the worker to die with serve",
         )

@@ -23,6 +23,7 @@ import opensim as osim
 
 from models.registry import load_registry
 from pipeline.errors import MarkerSetError, ScalingError
+from pipeline.model_assets import registry_errors
 from pipeline.opensim.model import MODEL_FILE, MODEL_NAME, load_model
 from pipeline.trajectories import MarkerTrajectories
 
@@ -61,6 +62,7 @@ _MARKERSETS: dict[str, tuple[str, str, str, tuple[tuple[str, str], ...]]] = {
 MARKERSETS: tuple[str, ...] = tuple(_MARKERSETS)
 
 
+@registry_errors()
 def markerset_files(name: str) -> MarkerSetFiles:
     """Locate a marker set's files through the model registry (raises if not installed)."""
     if name not in _MARKERSETS:

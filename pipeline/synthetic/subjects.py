@@ -19,6 +19,7 @@ import opensim
 from models.registry import load_registry
 from pipeline.errors import ModelAssetError, MotionLibraryError
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT
+from pipeline.model_assets import registry_errors
 from pipeline.opensim.model import GENERIC_HEIGHT_M, MODEL_FILE, MODEL_NAME
 from pipeline.synthetic.motion_types import COORDINATES
 
@@ -83,6 +84,7 @@ def _marker_file(path: Path, names: tuple[str, ...]) -> dict[str, tuple[str, tup
 
 
 @lru_cache(maxsize=1)
+@registry_errors()
 def generic_model() -> opensim.Model:
     """The generic model with every synthetic marker added and all coordinates unclamped.
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -13,17 +12,12 @@ from pathlib import Path
 import httpx
 import pytest
 
+from services.processes import free_port, pid_alive
 from tests.services.worker.conftest import SECRET, wait_for
 
 pytestmark = pytest.mark.slow
 
 SERVE = "import typer; from services.cli.serve_cmd import serve; typer.run(serve)"
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _healthy(url: str) -> bool:
@@ -33,16 +27,8 @@ def _healthy(url: str) -> bool:
         return False
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
 def test_serve_runs_the_api_and_a_worker_and_stops_both(tmp_path: Path) -> None:
-    port = _free_port()
+    port = free_port()
     env = {
         **os.environ,
         "MARKERFLOW_DATA_DIR": str(tmp_path / "data"),
@@ -60,15 +46,15 @@ def test_serve_runs_the_api_and_a_worker_and_stops_both(tmp_path: Path) -> None:
         wait_for(lambda: _healthy(f"http://127.0.0.1:{port}/api/v1/health"), 60, "the API")
         wait_for(pidfile.is_file, 30, "the worker's pidfile")
         worker_pid = int(pidfile.read_text())
-        assert _alive(worker_pid)
+        assert pid_alive(worker_pid)
         assert (tmp_path / "data" / "markerflow.db").is_file()  # migrated
 
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=40) == 0, (tmp_path / "serve.log").read_text()[-3000:]
         deadline = time.monotonic() + 10
-        while _alive(worker_pid) and time.monotonic() < deadline:
+        while pid_alive(worker_pid) and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert not _alive(worker_pid)
+        assert not pid_alive(worker_pid)
     finally:
         if proc.poll() is None:
             proc.kill()
