@@ -77,11 +77,11 @@ def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
     pos = traj.positions + np.random.default_rng(1).normal(0, 0.004, traj.positions.shape)
     pos[70:75, :10] = np.nan  # a gap across the chunk boundary
     trial = MarkerTrajectories(ANATOMICAL_MARKERS + KEYPOINTS, pos, 60.0, traj.times)
-    # The default accuracy converges; at the setups' 1e-5 the solver stops early in the arms'
-    # flat directions and the result depends on the frame IK started from
-    # (pipeline.opensim.ik_chunks).
-    cfg = IKConfig(opensim_log_level="error")
-    assert cfg.accuracy <= 1e-7
+    # Stitching is exact when the solver converges. At the setups' 1e-5 it stops early in the
+    # arms' flat directions and the result depends on the frame IK started from; at the default
+    # 1e-7 the arms still wander by up to 0.07 deg on some CPUs (0.03 deg on others); at 1e-8
+    # every DOF agrees to 0.001 deg. So this checks the stitching at 1e-8.
+    cfg = IKConfig(opensim_log_level="error", accuracy=1e-8)
 
     serial = run_ik(model_path, trial, tmp_path / "serial", name="walk", config=cfg)
     chunked = run_ik_chunked(
