@@ -21,8 +21,10 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config import CameraSelection, RunConfig
+from pipeline.enhancer import EnhancerConfig
 from pipeline.io.mot import read_mot
-from pipeline.process import ProcessConfig, process_session
+from pipeline.process import process_session
 from pipeline.session import Session, load_session
 from pipeline.sync.velocity import SyncConfig
 
@@ -142,16 +144,16 @@ def _on_rig_pose(session_dir: Path, session: Session, rig_out: Path, into: Path)
 def run(
     session_dir: Path,
     workdir: Path,
-    config: ProcessConfig | None = None,
+    config: RunConfig | None = None,
     bench: ConsistencyConfig | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Process every subset of ``session_dir`` under ``workdir``; the benchmark's result."""
     bench = bench or ConsistencyConfig()
     session: Session = load_session(session_dir)
-    config = config or ProcessConfig(sync=SyncConfig(method=session.sync or "auto"))
+    config = config or RunConfig(sync=SyncConfig(method=session.sync or "auto"))
     if bench.enhancer:
-        config = replace(config, enhancer=bench.enhancer)
+        config = replace(config, enhancer=EnhancerConfig(model=bench.enhancer))
     cameras = session.camera_names
     dynamic = [t.name for t in session.trials if t.kind == "dynamic"]
     runs: dict[tuple[str, ...], dict[str, dict[str, Any]]] = {}
@@ -159,7 +161,7 @@ def run(
         if progress:
             progress(label(cams))
         out = workdir / label(cams).replace("+", "_")
-        runs[cams] = process_session(session, out, replace(config, cameras=cams))
+        runs[cams] = process_session(session, out, replace(config, selection=CameraSelection(cams)))
         if cams == tuple(cameras):
             session = _on_rig_pose(session_dir, session, out, workdir / "rig-pose-session")
     everything = runs[tuple(cameras)]

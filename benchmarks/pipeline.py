@@ -16,10 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config import PoseChoice, RunConfig
 from pipeline.io.mot import read_mot
 from pipeline.io.trc import read_trc
 from pipeline.metrics import kinematic_error
-from pipeline.process import ProcessConfig, process_session
+from pipeline.process import process_session
 from pipeline.session import load_session
 from pipeline.synthetic.sessions import SessionConfig, truth_kinematics, write_session
 
@@ -80,7 +81,7 @@ def run(config: PipelineBenchConfig, workdir: Path | None = None) -> dict[str, A
         write_session(root, config.session())
         session = load_session(root)
         out = root / "output"
-        reports = process_session(session, out, ProcessConfig(pose="stub"))
+        reports = process_session(session, out, RunConfig(pose=PoseChoice("stub")))
         failed = {n: r["error"] for n, r in reports.items() if r["status"] != "done"}
         if failed:
             raise RuntimeError(f"pipeline failed on {failed}")

@@ -36,12 +36,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from pipeline.config import PoseChoice, RunConfig
 from pipeline.errors import StaticTrialError
 from pipeline.io.trc import read_trc
 from pipeline.opensim.ik_chunks import run_ik_chunked
 from pipeline.opensim.kinematics import scale_model
 from pipeline.process import (
-    ProcessConfig,
     enhanced_frames_only,
     step_enhancement,
     step_pose,
@@ -147,7 +147,7 @@ def _scale(session: Session, out: Path, whole_trial: bool) -> tuple[Path, str]:
 
 def markerflow_once(session: Session, out: Path, ik_workers: int) -> dict[str, Any]:
     """Every step after pose on the dynamic trial, scaling, and IK on 1 and N cores."""
-    config = ProcessConfig(pose="stub", ik_workers=ik_workers)
+    config = RunConfig(pose=PoseChoice("stub"), ik_workers=ik_workers)
     dynamic = next(t for t in session.trials if t.kind == "dynamic")
     static = session.static_trial
     same = static.sources == dynamic.sources

@@ -120,3 +120,12 @@ class SessionError(PipelineError):
         self.problems = problems
         listing = "; ".join(problems)
         super().__init__(f"{path}: {len(problems)} problem(s): {listing}")
+
+
+class ConfigError(PipelineError):
+    """A run config has an unknown key, a value of the wrong type, or one out of its limits."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        self.message = message
+        super().__init__(f"{path}: {message}" if path else message)

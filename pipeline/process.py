@@ -14,22 +14,23 @@ import json
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
+from pipeline.config import RunConfig, select_cameras
+from pipeline.enhancer import enhance
 from pipeline.errors import PipelineError, ScalingError
-from pipeline.filtering import FilterConfig, filter_trajectories
+from pipeline.filtering import filter_trajectories
 from pipeline.io.atomic import atomic_path, write_json_atomic
 from pipeline.io.trc import read_trc, write_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS
 from pipeline.opensim.ik_chunks import run_ik_chunked
 from pipeline.opensim.kinematics import scale_model
 from pipeline.opensim.scaling_source import scaling_sources
-from pipeline.parallel import default_workers, process_pool, warm_up
+from pipeline.parallel import process_pool, warm_up
 from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json, write_keypoints_npz
 from pipeline.pose.keypoint_zip import read_openpose_zip
 from pipeline.pose.layouts import get_layout, to_markerflow
@@ -38,10 +39,10 @@ from pipeline.session import Session, TrialSpec
 from pipeline.subject_height import session_height
 from pipeline.subject_selection import apply_selection, select_across_cameras
 from pipeline.sync.calibrated import sync_report, synchronize_calibrated
-from pipeline.sync.velocity import SyncConfig, trim_to_common_span
+from pipeline.sync.velocity import trim_to_common_span
 from pipeline.trajectories import MarkerTrajectories
 from pipeline.video import check_matches_calibration, probe_video, read_frames
-from pipeline.view_agreement import ViewAgreementConfig, triangulate_trial
+from pipeline.view_agreement import triangulate_trial
 
 #: Versions of the algorithms, stored with every result (bump on any change of output).
 ALGORITHMS = {
@@ -57,25 +58,6 @@ STEPS = ("pose", "triangulation", "enhancement", "scaling", "ik")
 Progress = Callable[[str, str], None]
 
 
-@dataclass(frozen=True)
-class ProcessConfig:
-    """Everything that changes a result; stored resolved in every report."""
-
-    #: "stub" (synthetic colored-disk videos) or a registered ONNX pose model name ("auto":
-    #: the only registered one).
-    pose: str = "auto"
-    enhancer: str = DEFAULT_ENHANCER
-    cameras: tuple[str, ...] = ()
-    min_confidence: float = 0.2
-    max_reproj_px: float = 15.0
-    filter: FilterConfig = field(default_factory=FilterConfig)
-    sync: SyncConfig = field(default_factory=SyncConfig)
-    views: ViewAgreementConfig = field(default_factory=ViewAgreementConfig)
-    #: Processes for IK (a trial cut into chunks, pipeline.opensim.ik_chunks) and for the dynamic
-    #: trials of a session; one per core by default, one thread each.
-    ik_workers: int = field(default_factory=default_workers)
-
-
 def trial_dir(out: Path, trial: TrialSpec) -> Path:
     return out / trial.name
 
@@ -84,29 +66,25 @@ def model_dir(out: Path) -> Path:
     return out / "model"
 
 
-def _cameras(session: Session, config: ProcessConfig) -> tuple[str, ...]:
-    names = config.cameras or session.camera_names
-    unknown = [c for c in names if c not in session.camera_names]
-    if unknown:
-        raise PipelineError(f"cameras {', '.join(unknown)} are not in the calibration")
-    if len(names) < 2:
-        raise PipelineError(f"triangulation needs two cameras or more; selected {names}")
-    return names
+def _cameras(session: Session, config: RunConfig) -> tuple[str, ...]:
+    return select_cameras(session.camera_names, config.selection.cameras)
 
 
-def _estimator(config: ProcessConfig):  # -> PoseEstimator
-    if config.pose == "stub":
+def _estimator(config: RunConfig):  # -> PoseEstimator
+    if config.pose.model == "stub":
         from pipeline.pose.stub import StubDetector
 
         return StubDetector()
     from pipeline.pose.cards import get_pose_model
     from pipeline.pose.topdown import TopDownPoseEstimator
 
-    return TopDownPoseEstimator(get_pose_model(None if config.pose == "auto" else config.pose))
+    return TopDownPoseEstimator(
+        get_pose_model(None if config.pose.model == "auto" else config.pose.model)
+    )
 
 
 def step_pose(
-    session: Session, trial: TrialSpec, camera: str, out: Path, config: ProcessConfig
+    session: Session, trial: TrialSpec, camera: str, out: Path, config: RunConfig
 ) -> dict[str, Any]:
     """2D keypoints of one camera -> ``pose/<camera>.npz``."""
     source = trial.sources[camera]
@@ -167,7 +145,7 @@ def _keep_people(source: Path, dest: Path) -> None:
 
 
 def step_triangulation(
-    session: Session, trial: TrialSpec, out: Path, config: ProcessConfig
+    session: Session, trial: TrialSpec, out: Path, config: RunConfig
 ) -> dict[str, Any]:
     """Sync the cameras, triangulate and filter -> ``keypoints.trc``."""
     names = _cameras(session, config)
@@ -196,8 +174,9 @@ def step_triangulation(
         sync = synchronize_calibrated(kps, cams, config.sync)
         kps = trim_to_common_span(kps, sync)
     stack = np.stack(kps)  # (C, T, 20, 3)
+    tri_cfg = config.triangulation
     tri = triangulate_trial(
-        stack, cams, fps, config.min_confidence, config.max_reproj_px, config.views
+        stack, cams, fps, tri_cfg.min_confidence, tri_cfg.max_reproj_px, tri_cfg.views
     )
     filt = filter_trajectories(tri.points, fps, config.filter)
     traj = MarkerTrajectories.from_array(KEYPOINTS, filt.positions, fps)
@@ -224,14 +203,14 @@ def step_triangulation(
 
 
 def step_enhancement(
-    session: Session, trial: TrialSpec, out: Path, config: ProcessConfig
+    session: Session, trial: TrialSpec, out: Path, config: RunConfig
 ) -> dict[str, Any]:
     """``keypoints.trc`` -> ``markers.trc`` (43 anatomical markers plus the keypoints)."""
     tdir = trial_dir(out, trial)
     keypoints = read_trc(tdir / "keypoints.trc")
     s = session.subject
     height_m, height = session_height(s.height_m, keypoints, height_path(out), trial.name)
-    res = enhance(keypoints, height_m, s.mass_kg, EnhancerConfig(model=config.enhancer))
+    res = enhance(keypoints, height_m, s.mass_kg, config.enhancer)
     write_trc(tdir / "markers.trc", res.markers.merged(keypoints))
     return {
         "model": res.model,
@@ -241,7 +220,7 @@ def step_enhancement(
     }
 
 
-def step_scaling(session: Session, out: Path) -> dict[str, Any]:
+def step_scaling(session: Session, out: Path, config: RunConfig | None = None) -> dict[str, Any]:
     """The static trial's ``markers.trc`` (none: the stillest window of the dynamic trials')
     -> ``model/scaled_lstm.osim``."""
     static = session.static_trial
@@ -254,11 +233,12 @@ def step_scaling(session: Session, out: Path) -> dict[str, Any]:
     if height_m is None:  # estimated by the first processed trial's enhancement step
         height_m = float(json.loads(height_path(out).read_text())["height_m"])
     refused: list[str] = []
+    cfg = (config or RunConfig()).scaling
     for source in sources:  # without a static trial, the next stillest window may scale
         window = (source.window.start_s, source.window.end_s)
         try:
             res = scale_model(
-                source.markers, height_m, s.mass_kg, model_dir(out), time_range=window
+                source.markers, height_m, s.mass_kg, model_dir(out), "lstm", window, cfg
             )
             break
         except ScalingError as exc:
@@ -298,7 +278,12 @@ def scaled_model_path(out: Path) -> Path:
 
 
 def step_ik(
-    session: Session, trial: TrialSpec, out: Path, model: Path | None = None, ik_workers: int = 1
+    session: Session,
+    trial: TrialSpec,
+    out: Path,
+    model: Path | None = None,
+    ik_workers: int = 1,
+    config: RunConfig | None = None,
 ) -> dict[str, Any]:
     """``markers.trc`` + the scaled model (default: this output's) -> ``kinematics.mot``."""
     tdir = trial_dir(out, trial)
@@ -309,7 +294,14 @@ def step_ik(
         )
         raise PipelineError(f"trial {trial.name}: no scaled model yet; {why}")
     markers = enhanced_frames_only(read_trc(tdir / "markers.trc"))
-    chunked = run_ik_chunked(model, markers, tdir, name="kinematics", workers=ik_workers)
+    chunked = run_ik_chunked(
+        model,
+        markers,
+        tdir,
+        name="kinematics",
+        config=(config or RunConfig()).ik,
+        workers=ik_workers,
+    )
     res = chunked.result
     return {
         "workers": len(chunked.spans) or 1,
@@ -323,7 +315,7 @@ def step_ik(
     }
 
 
-def _versions(config: ProcessConfig) -> dict[str, Any]:
+def _versions(config: RunConfig) -> dict[str, Any]:
     from importlib.metadata import version
 
     import opensim
@@ -331,14 +323,10 @@ def _versions(config: ProcessConfig) -> dict[str, Any]:
     return {
         "markerflow": version("markerflow"),
         "opensim": opensim.__version__,
-        "enhancer": config.enhancer,
-        "pose": config.pose,
+        "enhancer": config.enhancer.model,
+        "pose": config.pose.model,
         **ALGORITHMS,
     }
-
-
-def _resolved(config: ProcessConfig) -> dict[str, Any]:
-    return json.loads(json.dumps(asdict(config), default=str))
 
 
 def _write_report(path: Path, report: dict[str, Any]) -> None:
@@ -349,7 +337,7 @@ def process_trial(
     session: Session,
     trial: TrialSpec,
     out: Path,
-    config: ProcessConfig,
+    config: RunConfig,
     progress: Progress | None = None,
     ik: bool = True,
 ) -> dict[str, Any]:
@@ -361,7 +349,7 @@ def process_trial(
         "steps": {},
         "seconds": {},
         "versions": _versions(config),
-        "config": _resolved(config),
+        "config": config.to_dict(),
         "status": "done",
     }
     plan: list[tuple[str, Callable[[], dict[str, Any]]]] = [
@@ -373,9 +361,14 @@ def process_trial(
         ("enhancement", lambda: step_enhancement(session, trial, out, config)),
     ]
     if trial.kind == "static":
-        plan.append(("scaling", lambda: step_scaling(session, out)))
+        plan.append(("scaling", lambda: step_scaling(session, out, config)))
     elif ik:
-        plan.append(("ik", lambda: step_ik(session, trial, out, ik_workers=config.ik_workers)))
+        plan.append(
+            (
+                "ik",
+                lambda: step_ik(session, trial, out, ik_workers=config.ik_workers, config=config),
+            )
+        )
     run_steps(report, plan, trial, progress)
     _write_report(trial_dir(out, trial) / "report.json", report)
     return report
@@ -408,21 +401,28 @@ def _scaled_on_dynamic_trials(
     session: Session,
     dynamic: list[TrialSpec],
     out: Path,
-    config: ProcessConfig,
+    config: RunConfig,
     progress: Progress | None,
 ) -> dict[str, dict[str, Any]]:
     """No static trial: the dynamic trials up to their markers (in order: the first one's
     height estimate serves the rest), one scaling on the stillest of them, then their IK."""
     reports = {t.name: process_trial(session, t, out, config, progress, ik=False) for t in dynamic}
     scaling: dict[str, Any] = {"status": "done", "steps": {}, "seconds": {}}
-    run_steps(scaling, [("scaling", lambda: step_scaling(session, out))], dynamic[0], progress)
+    run_steps(
+        scaling, [("scaling", lambda: step_scaling(session, out, config))], dynamic[0], progress
+    )
     for t in dynamic:
         report = reports[t.name]
         if scaling["status"] != "done" and report["status"] == "done":
             report.update({k: v for k, v in scaling.items() if k not in ("steps", "seconds")})
         report["steps"].update(scaling["steps"])
         report["seconds"].update(scaling["seconds"])
-        ik = [("ik", lambda t=t: step_ik(session, t, out, ik_workers=config.ik_workers))]
+        ik = [
+            (
+                "ik",
+                lambda t=t: step_ik(session, t, out, ik_workers=config.ik_workers, config=config),
+            )
+        ]
         run_steps(report, ik, t, progress)
         _write_report(trial_dir(out, t) / "report.json", report)
     return reports
@@ -431,14 +431,14 @@ def _scaled_on_dynamic_trials(
 def process_session(
     session: Session,
     out: Path,
-    config: ProcessConfig | None = None,
+    config: RunConfig | None = None,
     progress: Progress | None = None,
 ) -> dict[str, dict[str, Any]]:
     """The static trial first (it scales the model), then the dynamic trials, side by side
     in up to ``config.ik_workers`` processes that share those cores for their IK. With no
     static trial: every dynamic trial up to its markers, then scaling on the stillest of them
     (its report goes into each dynamic trial's), then their IK."""
-    config = config or ProcessConfig()
+    config = config or RunConfig()
     out = Path(out)
     if session.subject.height_m is None:
         height_path(out).unlink(missing_ok=True)  # estimate afresh from these keypoints

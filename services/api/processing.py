@@ -1,8 +1,8 @@
 """Turning a request to process trials into queued Runs, and handing them to the queue.
 
 Run settings are the overrides resolved against the pipeline's defaults, so every Run
-stores the whole config it was made with:
-`{"enhancer": str, "filter_cutoff_hz": float, "cameras": [str, ...]}`.
+stores the whole config it was made with: `pipeline.config.RunConfig.to_dict()`, which the
+worker reads back with `RunConfig.from_dict`.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.metadata
 import logging
 from collections.abc import Sequence
+from dataclasses import replace
 from functools import lru_cache
 from typing import Any
 
@@ -17,6 +18,8 @@ from fastapi import status
 from sqlalchemy.orm import Session
 
 from models.registry import load_registry
+from pipeline.config import CameraSelection, RunConfig, select_cameras
+from pipeline.errors import ConfigError
 from services.api.calibration import camera_names
 from services.api.dispatch import Dispatcher, DispatchError
 from services.api.errors import ApiError
@@ -28,7 +31,6 @@ from services.settings import get_settings
 
 log = logging.getLogger(__name__)
 
-MIN_CAMERAS = 2  # triangulation needs two views
 BUSY = frozenset({TrialStatus.QUEUED, TrialStatus.PROCESSING})
 READY = frozenset({TrialStatus.UPLOADED, TrialStatus.DONE, TrialStatus.FAILED})
 
@@ -39,16 +41,6 @@ def pipeline_version() -> str:
         return importlib.metadata.version("markerflow")
     except importlib.metadata.PackageNotFoundError:
         return "0+unknown"
-
-
-@lru_cache(maxsize=1)
-def pipeline_defaults() -> tuple[str, float]:
-    """(default enhancer, default filter cutoff in Hz), from the pipeline's own configs."""
-    # Imported here: they pull in onnxruntime and scipy, which the API needs for nothing else.
-    from pipeline.enhancer import DEFAULT_ENHANCER
-    from pipeline.filtering import FilterConfig
-
-    return DEFAULT_ENHANCER, FilterConfig().cutoff_hz
 
 
 def check_enhancer(name: str, field: str = "enhancer") -> str:
@@ -65,38 +57,40 @@ def check_enhancer(name: str, field: str = "enhancer") -> str:
 def resolve_settings(
     overrides: RunOverrides, calibration_cameras: Sequence[str], *, field_prefix: str = ""
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """(settings, model_versions) for one trial, or 422 naming the bad override."""
-    default_enhancer, default_cutoff_hz = pipeline_defaults()
-    enhancer = overrides.enhancer or default_enhancer
-    version = check_enhancer(enhancer, f"{field_prefix}enhancer")
-    cameras = list(calibration_cameras)
-    if not cameras:
-        raise ApiError(
-            status.HTTP_422_UNPROCESSABLE_CONTENT, "calibration", "the session has no calibration"
-        )
-    if overrides.cameras is not None:
-        unknown = sorted(set(overrides.cameras) - set(cameras))
-        if unknown:
+    """(settings, model_versions) for one trial, or 422 naming the bad override. The settings
+    are the whole resolved config (`RunConfig.to_dict()`): the overrides merged onto the
+    defaults, validated once by the pipeline, with the cameras this run uses."""
+    doc = RunConfig().to_dict()
+    doc["pose"]["model"] = get_settings().default_pose
+    try:
+        config = RunConfig.from_dict(_merged(doc, overrides.model_dump(exclude_unset=True)))
+        version = check_enhancer(config.enhancer.model, f"{field_prefix}enhancer.model")
+        if not calibration_cameras:
             raise ApiError(
                 status.HTTP_422_UNPROCESSABLE_CONTENT,
-                f"{field_prefix}cameras",
-                f"unknown camera(s) {unknown}; this session's cameras are {cameras}",
+                "calibration",
+                "the session has no calibration",
             )
-        cameras = [name for name in cameras if name in set(overrides.cameras)]
-    if len(cameras) < MIN_CAMERAS:
+        cameras = select_cameras(calibration_cameras, config.selection.cameras)
+    except ConfigError as exc:
         raise ApiError(
-            status.HTTP_422_UNPROCESSABLE_CONTENT,
-            f"{field_prefix}cameras",
-            f"at least {MIN_CAMERAS} cameras are needed to triangulate, got {cameras}",
-        )
-    cutoff = overrides.filter_cutoff_hz
-    settings = {
-        "enhancer": enhancer,
-        "filter_cutoff_hz": float(cutoff if cutoff is not None else default_cutoff_hz),
-        "cameras": cameras,
-        "pose": check_pose(overrides.pose or get_settings().default_pose, f"{field_prefix}pose"),
-    }
-    return settings, {"enhancer": {"name": enhancer, "version": version}}
+            status.HTTP_422_UNPROCESSABLE_CONTENT, f"{field_prefix}{exc.path}", exc.message
+        ) from None
+    check_pose(config.pose.model, f"{field_prefix}pose.model")
+    config = replace(config, selection=CameraSelection(cameras))
+    name = config.enhancer.model
+    return config.to_dict(), {"enhancer": {"name": name, "version": version}}
+
+
+def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over``'s leaves onto ``base``; a key ``base`` lacks is kept for the validator to name."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def check_pose(name: str, field: str = "pose") -> str:
@@ -120,15 +114,15 @@ def require_models(db: Session, trial: Trial, settings: dict[str, Any]) -> None:
     from pipeline.errors import PoseModelError
     from pipeline.pose.cards import get_pose_model
 
-    enhancer = load_registry().get(settings["enhancer"], "enhancer")
+    enhancer = load_registry().get(settings["enhancer"]["model"], "enhancer")
     if not enhancer.installed():
         raise ApiError(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
-            "enhancer",
+            "enhancer.model",
             f"enhancer {enhancer.name!r} is not installed on this server; an admin runs "
             "`markerflow models fetch` to install it",
         )
-    pose = settings["pose"]
+    pose = settings["pose"]["model"]
     if pose == "stub":
         return
     kinds = {u.kind for u in capture.list_uploads(db, trial_id=trial.id)}
@@ -140,7 +134,7 @@ def require_models(db: Session, trial: Trial, settings: dict[str, Any]) -> None:
         what = "no pose model is" if pose == "auto" else f"pose model {pose!r} is not"
         raise ApiError(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
-            "pose",
+            "pose.model",
             f"{what} installed on this server, and trial {trial.id} has videos; an admin "
             "registers one with `markerflow models add-pose MODEL.onnx --layout LAYOUT "
             "--name NAME` (or upload 2D keypoints instead)",

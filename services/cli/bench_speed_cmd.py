@@ -17,7 +17,8 @@ def _sample_keypoints(into: Path) -> tuple[Path, Path] | None:
     """The real sample's 2D keypoints (the registered pose model, once) and its calibration,
     or None when the sample is not installed (`markerflow models fetch` installs it)."""
     from models.registry import load_registry
-    from pipeline.process import ProcessConfig, step_pose
+    from pipeline.config import RunConfig
+    from pipeline.process import step_pose
     from pipeline.session import load_session
     from services.cli.sample_cmd import DEMO_ENTRY, build_pose2sim_demo
 
@@ -33,7 +34,7 @@ def _sample_keypoints(into: Path) -> tuple[Path, Path] | None:
     for camera in session.camera_names:
         if not (out / trial.name / "pose" / f"{camera}.npz").is_file():
             console.print(f"pose model on the sample's {camera}")
-            step_pose(session, trial, camera, out, ProcessConfig())
+            step_pose(session, trial, camera, out, RunConfig())
     return out / trial.name / "pose", root / "calibration.json"
 
 

@@ -10,12 +10,11 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.enhancer import DEFAULT_ENHANCER
-from pipeline.filtering import FilterConfig
+from pipeline.config import RunConfig, default_of, help_text
 from pipeline.parallel import default_workers
-from pipeline.process import ProcessConfig, process_session
+from pipeline.process import process_session
 from pipeline.session import load_session
-from pipeline.sync.velocity import SyncConfig, SyncMethod
+from pipeline.sync.velocity import SyncMethod
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
 
@@ -28,10 +27,16 @@ def process(
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Default: SESSION/output")
     ] = None,
-    pose: Annotated[str, typer.Option(help="'stub' or a registered pose model.")] = "auto",
-    enhancer: Annotated[str, typer.Option(help="Registry enhancer.")] = DEFAULT_ENHANCER,
-    cutoff_hz: Annotated[float, typer.Option(help="Butterworth low-pass cutoff.")] = 12.0,
-    cameras: Annotated[str, typer.Option(help="Comma-separated subset of cameras.")] = "",
+    pose: Annotated[str, typer.Option(help=help_text("pose.model"))] = default_of("pose.model"),
+    enhancer: Annotated[str, typer.Option(help=help_text("enhancer.model"))] = default_of(
+        "enhancer.model"
+    ),
+    cutoff_hz: Annotated[float, typer.Option(help=help_text("filter.cutoff_hz"))] = default_of(
+        "filter.cutoff_hz"
+    ),
+    cameras: Annotated[
+        str, typer.Option(help="Comma-separated subset of the calibration's cameras.")
+    ] = "",
     sync: Annotated[
         SyncMethod | None,
         typer.Option(help="auto | none (hardware-synced) | reprojection; default: session.json's"),
@@ -43,15 +48,15 @@ def process(
     """Pose -> sync -> triangulation -> filtering -> enhancement -> scaling -> IK, per trial."""
     session = load_session(session_dir)
     out = output or session.root / "output"
-    config = ProcessConfig(
-        pose=pose,
-        enhancer=enhancer,
-        cameras=tuple(c.strip() for c in cameras.split(",") if c.strip()),
-        filter=replace(FilterConfig(), cutoff_hz=cutoff_hz),
-        sync=SyncConfig(method=sync or session.sync or "auto"),
-        ik_workers=ik_workers,
-    )
-    n_cams = len(config.cameras or session.camera_names)
+    doc = {
+        "pose": {"model": pose},
+        "selection": {"cameras": [c.strip() for c in cameras.split(",") if c.strip()]},
+        "sync": {"method": sync or session.sync or "auto"},
+        "filter": {"cutoff_hz": cutoff_hz},
+        "enhancer": {"model": enhancer},
+    }
+    config = replace(RunConfig.from_dict(doc), ik_workers=ik_workers)
+    n_cams = len(config.selection.cameras or session.camera_names)
     steps_per_trial = n_cams + 3
     with step_progress() as bar:
         task = bar.add_task("process", total=steps_per_trial * len(session.trials))

@@ -1,5 +1,5 @@
 """From a run id to what the pipeline's step functions take: a `pipeline.session.Session`, the
-trial's `TrialSpec`, the output directory and the `ProcessConfig`.
+trial's `TrialSpec`, the output directory and the `RunConfig`.
 
 Everything is re-read from the database and the store on every call, so a task works from the
 world as it is, not from what was true when it was queued. The output directory is the store's
@@ -10,7 +10,7 @@ named after the trial's id, never its user-given name), and the tasks copy each 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,9 +18,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session as DbSession
 
 from pipeline.camera import cameras_from_dict
+from pipeline.config import RunConfig, select_cameras
 from pipeline.errors import PipelineError
-from pipeline.filtering import FilterConfig
-from pipeline.process import ProcessConfig
 from pipeline.session import Session, SubjectInfo, TrialSpec
 from services.db.enums import TrialKind, UploadKind
 from services.db.errors import NotFoundError
@@ -42,7 +41,7 @@ class RunContext:
     session: Session
     trial: TrialSpec
     out: Path
-    config: ProcessConfig
+    config: RunConfig
     #: the cameras this run uses, in calibration order
     cameras: tuple[str, ...]
     #: camera name -> its index in the calibration (the `cam{i}` of artifact keys)
@@ -53,21 +52,11 @@ def work_trial_name(trial_id: int) -> str:
     return f"trial-{trial_id}"
 
 
-def process_config(
-    settings: dict[str, Any], cameras: tuple[str, ...], ik_workers: int | None = None
-) -> ProcessConfig:
-    """The run's stored settings (`enhancer`, `filter_cutoff_hz`, `cameras`) and this worker's
-    `ik_workers` as a ProcessConfig; anything missing takes the pipeline's default."""
-    kwargs: dict[str, Any] = {"cameras": cameras}
-    if ik_workers is not None:
-        kwargs["ik_workers"] = ik_workers
-    if "enhancer" in settings:
-        kwargs["enhancer"] = str(settings["enhancer"])
-    if "pose" in settings:
-        kwargs["pose"] = str(settings["pose"])
-    if "filter_cutoff_hz" in settings:
-        kwargs["filter"] = FilterConfig(cutoff_hz=float(settings["filter_cutoff_hz"]))
-    return ProcessConfig(**kwargs)
+def run_config(settings: dict[str, Any], ik_workers: int | None = None) -> RunConfig:
+    """The run's stored config, read back with the pipeline's one validator, and this worker's
+    `ik_workers` (a resource, not stored)."""
+    config = RunConfig.from_dict(settings)
+    return config if ik_workers is None else replace(config, ik_workers=ik_workers)
 
 
 def _source_kind(trial: Trial, uploads: list[Upload]) -> str:
@@ -100,14 +89,8 @@ def load_run_context(db: DbSession, store: ArtifactStore, run_id: int) -> RunCon
                 "in the calibration"
             )
     index = {cam.name: i for i, cam in enumerate(cameras)}
-    wanted = run.settings.get("cameras") or list(index)
-    unknown = [c for c in wanted if c not in index]
-    if unknown:
-        raise PipelineError(
-            f"run {run.id}: camera(s) {', '.join(unknown)} are not in session {capture.id}'s "
-            "calibration"
-        )
-    selected = tuple(c for c in index if c in set(wanted))
+    config = run_config(run.settings, get_settings().ik_workers)
+    selected = select_cameras(list(index), config.selection.cameras)
     uploads = list(db.scalars(select(Upload).where(Upload.trial_id == trial.id)))
     by_camera = {u.camera: u for u in uploads if u.camera in selected}
     missing = [c for c in selected if c not in by_camera]
@@ -139,7 +122,7 @@ def load_run_context(db: DbSession, store: ArtifactStore, run_id: int) -> RunCon
         session=session,
         trial=spec,
         out=store.path_for(run_prefix(capture.id, trial.id, run.id)),
-        config=process_config(run.settings, selected, get_settings().ik_workers),
+        config=config,
         cameras=selected,
         camera_index=index,
     )

@@ -38,6 +38,8 @@ from kombu.utils.uuid import uuid
 from sqlalchemy import select
 from sqlalchemy.orm import Session as DbSession
 
+from pipeline.config import RunConfig, select_cameras
+from pipeline.errors import ConfigError
 from services.db.enums import TrialKind
 from services.db.errors import NotFoundError
 from services.db.tables import CaptureSession, Run, Trial
@@ -70,9 +72,11 @@ def plan_run(db: DbSession, run_id: int) -> RunPlan:
     trial = db.get_one(Trial, run.trial_id)
     capture = db.get_one(CaptureSession, trial.session_id)
     calibrated = [str(c["name"]) for c in (capture.calibration or {}).get("cameras", [])]
-    wanted = run.settings.get("cameras") or calibrated
-    # Unknown cameras are left in: the pose task fails them with a message saying so.
-    cameras = [c for c in calibrated if c in wanted] + [c for c in wanted if c not in calibrated]
+    wanted = RunConfig.from_dict(run.settings).selection.cameras
+    try:
+        cameras = select_cameras(calibrated, wanted)
+    except ConfigError:  # left as stored: the pose task fails the run saying why
+        cameras = wanted or tuple(calibrated)
     static = db.scalar(
         select(Trial.id).where(Trial.session_id == capture.id, Trial.kind == TrialKind.STATIC)
     )

@@ -13,7 +13,6 @@ also calls (in the worker's main process) when a hard time limit kills a task.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import os
@@ -178,9 +177,14 @@ def _compute(ctx: RunContext, name: TaskName, camera: str | None, model: Path | 
     if name == TaskName.ENHANCEMENT:
         return process.step_enhancement(ctx.session, ctx.trial, ctx.out, ctx.config)
     if name == TaskName.SCALING:
-        return process.step_scaling(ctx.session, ctx.out)
+        return process.step_scaling(ctx.session, ctx.out, ctx.config)
     return process.step_ik(
-        ctx.session, ctx.trial, ctx.out, model=model, ik_workers=ctx.config.ik_workers
+        ctx.session,
+        ctx.trial,
+        ctx.out,
+        model=model,
+        ik_workers=ctx.config.ik_workers,
+        config=ctx.config,
     )
 
 
@@ -263,7 +267,7 @@ def _report(ctx: RunContext, run: dict[str, Any], seconds: dict[str, Any]) -> di
             **process.ALGORITHMS,
             "models": run["model_versions"],
         },
-        "config": json.loads(json.dumps(dataclasses.asdict(ctx.config), default=str)),
+        "config": ctx.config.to_dict(),
         "settings": run["settings"],
     }
 

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from benchmarks.pose2sim_run import _body25, _calib_toml
+from pipeline.config import RunConfig
 from pipeline.io.mot import read_mot
-from pipeline.process import ProcessConfig, process_session
+from pipeline.process import process_session
 from pipeline.session import load_session
 from pipeline.synthetic.faults import Faults, write_fault_session
 
@@ -52,8 +53,8 @@ def test_a_pose2sim_recording_gives_the_native_formats_kinematics(tmp_path: Path
     session = load_session(project)
     assert [c.dist.size for c in session.cameras] == [4, 4, 4, 4]
     assert session.static_trial is not None and session.sync == "none"
-    ours = process_session(load_session(native), tmp_path / "out-native", ProcessConfig())
-    theirs = process_session(session, tmp_path / "out-pose2sim", ProcessConfig())
+    ours = process_session(load_session(native), tmp_path / "out-native", RunConfig())
+    theirs = process_session(session, tmp_path / "out-pose2sim", RunConfig())
     for name in ("static", "walk"):
         assert theirs[name]["status"] == "done", theirs[name].get("error")
         assert ours[name]["status"] == "done", ours[name].get("error")

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from pipeline.camera import Camera
+from pipeline.config import RunConfig
 from pipeline.io.trc import write_trc
-from pipeline.process import ProcessConfig, height_path, step_enhancement
+from pipeline.process import height_path, step_enhancement
 from pipeline.session import Session, SubjectInfo, TrialSpec
 from pipeline.synthetic.trials import synthesize_trial
 
@@ -21,7 +22,7 @@ def test_auto_height_is_estimated_once_and_reported(tmp_path: Path) -> None:
     session = Session(tmp_path, SubjectInfo(None, truth.subject.mass_kg), (cam,), trials)
     out = tmp_path / "out"
     write_trc(out / "walk" / "keypoints.trc", truth.keypoints)
-    report = step_enhancement(session, trials[0], out, ProcessConfig())
+    report = step_enhancement(session, trials[0], out, RunConfig())
     height = report["subject_height"]
     assert height["source"] == "estimated" and height["trial"] == "walk"
     assert height["height_m"] == pytest.approx(truth.subject.height_m, rel=0.02)
@@ -29,5 +30,5 @@ def test_auto_height_is_estimated_once_and_reported(tmp_path: Path) -> None:
     # A later trial, even one whose keypoints would say otherwise, uses the same height.
     squat = synthesize_trial("squat", 1, duration_s=1.0)
     write_trc(out / "again" / "keypoints.trc", squat.keypoints)
-    again = step_enhancement(session, trials[1], out, ProcessConfig())["subject_height"]
+    again = step_enhancement(session, trials[1], out, RunConfig())["subject_height"]
     assert again == height

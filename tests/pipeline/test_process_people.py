@@ -6,10 +6,11 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.camera import save_cameras
+from pipeline.config import RunConfig
 from pipeline.io.trc import read_trc
 from pipeline.pose.layouts import BODY_25
 from pipeline.pose.stub import BODY25_INDEX
-from pipeline.process import ProcessConfig, process_session
+from pipeline.process import process_session
 from pipeline.session import load_session
 from pipeline.synthetic.rig import virtual_rig
 from pipeline.synthetic.trials import synthesize_trial
@@ -61,7 +62,7 @@ def test_bystander_larger_in_one_camera_is_not_the_subject(tmp_path: Path) -> No
         ],
     }
     (tmp_path / "session.json").write_text(json.dumps(doc))
-    reports = process_session(load_session(tmp_path), tmp_path / "out", ProcessConfig())
+    reports = process_session(load_session(tmp_path), tmp_path / "out", RunConfig())
     assert reports["squat"]["status"] == "done", reports["squat"].get("error")
     est = read_trc(tmp_path / "out" / "squat" / "keypoints.trc").positions
     truth = trials["squat"][1].positions[: est.shape[0]]

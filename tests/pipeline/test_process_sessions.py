@@ -4,7 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.process import ProcessConfig, process_session
+from pipeline.config import RunConfig
+from pipeline.process import process_session
 from pipeline.session import load_session
 from pipeline.sync.velocity import SyncConfig
 from pipeline.synthetic.faults import Faults, write_fault_session
@@ -14,7 +15,7 @@ from pipeline.synthetic.faults import Faults, write_fault_session
 def test_a_12_frame_static_trial_scales_the_model(tmp_path: Path) -> None:
     root = write_fault_session(tmp_path / "s", Faults(), n_cameras=2, static_frames=12)
     session = load_session(root)
-    reports = process_session(session, tmp_path / "out", ProcessConfig())
+    reports = process_session(session, tmp_path / "out", RunConfig())
     static, walk = reports["static"], reports["walk"]
     assert static["status"] == "done", static.get("error")
     assert walk["status"] == "done", walk.get("error")
@@ -31,9 +32,7 @@ def test_no_static_trial_scales_on_the_stillest_dynamic_window(tmp_path: Path) -
     root = write_fault_session(tmp_path / "s", Faults(), n_cameras=2, sync="none")
     session = load_session(root)
     assert session.static_trial is None and session.sync == "none"
-    reports = process_session(
-        session, tmp_path / "out", ProcessConfig(sync=SyncConfig(method="none"))
-    )
+    reports = process_session(session, tmp_path / "out", RunConfig(sync=SyncConfig(method="none")))
     walk = reports["walk"]
     assert walk["status"] == "done", walk.get("error")
     assert walk["steps"]["triangulation"]["sync_method"] == "none"

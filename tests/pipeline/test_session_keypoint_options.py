@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 from pipeline.camera import Camera, save_cameras
+from pipeline.config import RunConfig
 from pipeline.errors import PipelineError, SessionError
 from pipeline.pose.keypoint_files import read_keypoints_npz, write_keypoints_npz
 from pipeline.pose.layouts import HALPE_26
 from pipeline.pose.result import PoseResult
-from pipeline.process import ProcessConfig, step_pose
+from pipeline.process import step_pose
 from pipeline.session import load_session
 
 
@@ -53,7 +54,7 @@ def test_trial_fps_and_layout_reach_the_pose_step(tmp_path: Path) -> None:
     )
     trial = session.trials[0]
     assert (trial.fps, trial.layout) == (60.0, "halpe-26")
-    report = step_pose(session, trial, "cam0", tmp_path / "out", ProcessConfig())
+    report = step_pose(session, trial, "cam0", tmp_path / "out", RunConfig())
     assert report["fps"] == 60.0 and report["frames"] == 5 and report["layout"] == "halpe-26"
     written = read_keypoints_npz(tmp_path / "out" / "static" / "pose" / "cam0.npz")
     assert written.fps == 60.0 and np.isnan(written.keypoints[0]).any()
@@ -67,9 +68,9 @@ def test_trial_fps_covers_an_npz_without_one_and_must_agree(tmp_path: Path) -> N
         _write(tmp_path, {"keypoints": {"cam0": "a.npz", "cam1": "b.npz"}, "fps": 50})
     )
     trial = session.trials[0]
-    assert step_pose(session, trial, "cam0", tmp_path / "out", ProcessConfig())["fps"] == 50.0
+    assert step_pose(session, trial, "cam0", tmp_path / "out", RunConfig())["fps"] == 50.0
     with pytest.raises(PipelineError, match="cam1's keypoints say 30 fps but session.json says 50"):
-        step_pose(session, trial, "cam1", tmp_path / "out", ProcessConfig())
+        step_pose(session, trial, "cam1", tmp_path / "out", RunConfig())
 
 
 def test_bad_trial_options_are_listed(tmp_path: Path) -> None:

@@ -94,7 +94,7 @@ def matching_trials(db: Session, f: BatchFilter, owner_id: int | None) -> list[T
     )
     if f.enhancer is not None:
         made_with = (Run.trial_id == Trial.id) & (
-            Run.settings["enhancer"].as_string() == f.enhancer
+            Run.settings[("enhancer", "model")].as_string() == f.enhancer
         )
         stmt = stmt.where(exists().where(made_with))
     return list(db.scalars(stmt.order_by(Trial.id).limit(MAX_BATCH_TRIALS + 1)))
@@ -113,8 +113,8 @@ def create_batch(
         raise ApiError(
             status.HTTP_422_UNPROCESSABLE_CONTENT, "filter", "give at least one criterion"
         )
-    if body.settings.enhancer is not None:
-        check_enhancer(body.settings.enhancer, "settings.enhancer")
+    if body.settings.enhancer is not None and body.settings.enhancer.model is not None:
+        check_enhancer(body.settings.enhancer.model, "settings.enhancer.model")
     owner_id = None if body.all_users else user.id
     if f.session_ids:
         _check_visible(db, CaptureSession, f.session_ids, owner_id)
@@ -132,7 +132,7 @@ def create_batch(
         db,
         owner_id=user.id,
         filter={**f.model_dump(mode="json", exclude_none=True), "all_users": body.all_users},
-        settings=body.settings.model_dump(mode="json", exclude_none=True),
+        settings=body.settings.model_dump(mode="json", exclude_unset=True),
     )
     queued: list[Run] = []
     skipped: list[SkippedTrial] = []
@@ -145,7 +145,7 @@ def create_batch(
             skipped.append(SkippedTrial(trial_id=trial.id, reason=exc.message))
             continue
         lock_trial(db, trial)
-        reason = not_ready_reason(db, trial, settings["cameras"])
+        reason = not_ready_reason(db, trial, settings["selection"]["cameras"])
         if reason is not None:
             skipped.append(SkippedTrial(trial_id=trial.id, reason=reason))
             continue

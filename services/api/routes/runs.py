@@ -55,7 +55,7 @@ def _queued(run: Run, task_id: str) -> RunQueued:
 def _queue(db: Session, trial: Trial, overrides: RunOverrides) -> Run:
     settings, model_versions = resolve_settings(overrides, session_cameras(trial))
     lock_trial(db, trial)
-    reason = not_ready_reason(db, trial, settings["cameras"])
+    reason = not_ready_reason(db, trial, settings["selection"]["cameras"])
     if reason is not None:
         raise ApiError(status.HTTP_409_CONFLICT, "status", reason)
     require_models(db, trial, settings)

@@ -3,28 +3,14 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from services.api.schemas.common import Number, PublicModel, Text
+from services.api.schemas.common import PublicModel
+from services.api.schemas.run_overrides import run_overrides_model
 from services.db.enums import RunStatus, StepName, StepStatus
 
-
-class RunOverrides(BaseModel):
-    """Settings that differ from the defaults; anything left out takes the default."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    enhancer: Text | None = Field(default=None, max_length=100, description="enhancer model")
-    filter_cutoff_hz: Number | None = Field(default=None, gt=0, le=500)
-    pose: Text | None = Field(
-        default=None,
-        max_length=100,
-        description="'auto' (the registered pose model), a registered pose model's name, "
-        "or 'stub' (the colored-disk detector for synthetic test videos)",
-    )
-    cameras: list[Text] | None = Field(
-        default=None, min_length=1, description="a subset of the calibration's cameras"
-    )
+#: Generated from pipeline.config.RunConfig (services.api.schemas.run_overrides).
+RunOverrides = run_overrides_model()
 
 
 class StepPublic(PublicModel):

@@ -48,7 +48,7 @@ def test_batch_over_ten_trials(
                     "session_ids": [s["id"] for s in sessions],
                     "enhancer": "opencap-v0.3",  # what the first runs used by default
                 },
-                "settings": {"filter_cutoff_hz": 6.0},
+                "settings": {"filter": {"cutoff_hz": 6.0}},
             },
         ),
         201,
@@ -56,13 +56,13 @@ def test_batch_over_ten_trials(
     assert created["run_count"] == 10 and created["skipped"] == []
     assert created["counts"] == {"queued": 10, "running": 0, "done": 0, "failed": 0}
     assert created["filter"]["session_ids"] == [s["id"] for s in sessions]
-    assert created["settings"] == {"filter_cutoff_hz": 6.0}
+    assert created["settings"] == {"filter": {"cutoff_hz": 6.0}}
     assert len(dispatcher.run_ids) == 10
 
     with session_scope(database_url) as db:
         new_runs = list(db.query(Run).filter(Run.batch_id == created["id"]))
         assert sorted(r.trial_id for r in new_runs) == sorted(trial_ids)
-        assert all(r.settings["filter_cutoff_hz"] == 6.0 for r in new_runs)
+        assert all(r.settings["filter"]["cutoff_hz"] == 6.0 for r in new_runs)
         assert all(db.get(Run, old) is not None for old in first_runs)  # old runs kept
         currents = {db.get_one(Trial, t).current_run_id for t in trial_ids}
         assert currents == {r.id for r in new_runs}  # made current at once
@@ -101,8 +101,10 @@ def test_batch_filters_and_skips(api: Api, alice: Account, bob: Account) -> None
     assert _batch(api, alice, {"filter": {}}).status_code == 422
     never = _batch(api, alice, {"filter": {"enhancer": "retired-v0"}})
     assert never.status_code == 422 and never.json()["detail"]["field"] == "filter"
-    bad = _batch(api, alice, {"filter": {"trial_ids": [ready]}, "settings": {"enhancer": "zzz"}})
-    assert bad.status_code == 422 and bad.json()["detail"]["field"] == "settings.enhancer"
+    bad = _batch(
+        api, alice, {"filter": {"trial_ids": [ready]}, "settings": {"enhancer": {"model": "zzz"}}}
+    )
+    assert bad.status_code == 422 and bad.json()["detail"]["field"] == "settings.enhancer.model"
     naive = _batch(api, alice, {"filter": {"created_after": "2024-01-01T00:00:00"}})
     assert naive.status_code == 422
 

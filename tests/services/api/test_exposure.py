@@ -90,17 +90,21 @@ def test_models_not_installed_are_refused_with_the_fetch_command(
     trial_id = _video_trial(api, alice, database_url)
     monkeypatch.setenv("MARKERFLOW_MODELS_DIR", str(tmp_path / "no-models"))
     url = f"{API}/trials/{trial_id}/process"
-    enhancer = api.client.post(url, json={"enhancer": "opencap-v0.3"}, headers=alice.headers)
+    enhancer = api.client.post(
+        url, json={"enhancer": {"model": "opencap-v0.3"}}, headers=alice.headers
+    )
     assert enhancer.status_code == 422, enhancer.text
     assert "markerflow models fetch" in enhancer.json()["detail"]["message"]
     # markerflow-lstm's weights are committed, so only the pose model is missing here
-    only_pose = {"pose": "auto", "enhancer": "markerflow-lstm"}
+    only_pose = {"pose": {"model": "auto"}, "enhancer": {"model": "markerflow-lstm"}}
     pose = api.client.post(url, json=only_pose, headers=alice.headers)
     assert pose.status_code == 422, pose.text
     detail = pose.json()["detail"]
-    assert detail["field"] == "pose" and "markerflow models add-pose" in detail["message"]
+    assert detail["field"] == "pose.model" and "markerflow models add-pose" in detail["message"]
     assert str(tmp_path) not in pose.text
-    stub = api.client.post(url, json={**only_pose, "pose": "stub"}, headers=alice.headers)
+    stub = api.client.post(
+        url, json={**only_pose, "pose": {"model": "stub"}}, headers=alice.headers
+    )
     assert stub.status_code == 202, stub.text
 
 

@@ -51,9 +51,9 @@ def test_refusals_name_the_field(api: Api, alice: Account) -> None:
     detail = c.post(f"{API}/sessions", content=text.encode(), headers=h).json()["detail"]
     assert detail["field"] == "calibration.cameras.1.name" and "NUL" in detail["message"]
     nan = c.post(
-        f"{API}/trials/{ids.trial_id}/process", content=b'{"filter_cutoff_hz":NaN}', headers=h
+        f"{API}/trials/{ids.trial_id}/process", content=b'{"filter":{"cutoff_hz":NaN}}', headers=h
     )
-    assert nan.json()["detail"]["field"] == "filter_cutoff_hz"
+    assert nan.json()["detail"]["field"] == "filter.cutoff_hz"
 
 
 def test_a_surrogate_in_a_calibration_leaves_every_read_working(api: Api, alice: Account) -> None:

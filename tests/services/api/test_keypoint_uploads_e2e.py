@@ -73,7 +73,7 @@ def test_npz_and_json_zip_uploads_are_processed(
     n = truth.keypoints_clean.n_frames
     assert (npz["frame_count"], npz["fps"]) == (n, 60.0)
     assert (zipped["frame_count"], zipped["fps"]) == (n, None)
-    body = {"cameras": ["cam0", "cam1"]}
+    body = {"selection": {"cameras": ["cam0", "cam1"]}}
     run = api.ok(
         api.client.post(f"{API}/trials/{trial['id']}/process", json=body, headers=alice.headers),
         202,

@@ -2,11 +2,14 @@ from __future__ import annotations
 
 from fastapi.testclient import TestClient
 
+from pipeline.config import CameraSelection, RunConfig
+from pipeline.filtering import FilterConfig
 from services.api.app import create_app
 from services.api.dispatch import RecordingDispatcher
 from services.db import capture, runs
 from services.db.engine import session_scope
 from services.db.enums import StepName, StepStatus, TrialStatus
+from services.db.runs import settings_hash
 from services.db.tables import Run, Trial
 from services.settings import Settings
 from services.storage import LocalArtifactStore
@@ -22,15 +25,17 @@ def test_process_creates_a_run_and_enqueues_it(
 ) -> None:
     session = api.session(alice)
     trial_id = api.uploaded_trial(alice, session["id"])
-    run = api.ok(_process(api, alice, trial_id, {"filter_cutoff_hz": 8}), 202)
+    run = api.ok(_process(api, alice, trial_id, {"filter": {"cutoff_hz": 8}}), 202)
     assert dispatcher.run_ids == [run["id"]] and run["task_id"].startswith("recorded-")
     assert run["status"] == "queued" and run["trial_id"] == trial_id
-    assert run["settings"] == {
-        "enhancer": "opencap-v0.3",  # the default (pipeline.enhancer.DEFAULT_ENHANCER)
-        "filter_cutoff_hz": 8.0,
-        "cameras": ["cam0", "cam1"],
-        "pose": "auto",
-    }
+    # The whole resolved config is stored: the defaults with the overrides and the cameras.
+    expected = RunConfig(
+        filter=FilterConfig(cutoff_hz=8.0), selection=CameraSelection(("cam0", "cam1"))
+    )
+    assert run["settings"] == expected.to_dict()
+    assert run["settings"]["enhancer"]["model"] == "opencap-v0.3"  # DEFAULT_ENHANCER
+    assert run["settings"]["pose"] == {"model": "auto"}
+    assert run["settings_hash"] == settings_hash(expected.to_dict())
     assert run["model_versions"]["enhancer"] == {"name": "opencap-v0.3", "version": "0.3"}
     assert [s["name"] for s in run["steps"]] == [s.value for s in StepName]
     assert all(s["status"] == "pending" for s in run["steps"])
@@ -47,18 +52,29 @@ def test_process_validates_overrides_and_readiness(
 ) -> None:
     session = api.session(alice)
     trial_id = api.uploaded_trial(alice, session["id"])
-    unknown = _process(api, alice, trial_id, {"enhancer": "nope-v9"})
+    unknown = _process(api, alice, trial_id, {"enhancer": {"model": "nope-v9"}})
     assert unknown.status_code == 422
-    assert unknown.json()["detail"]["field"] == "enhancer"
+    assert unknown.json()["detail"]["field"] == "enhancer.model"
     assert "opencap-v0.3" in unknown.json()["detail"]["message"]
-    cams = _process(api, alice, trial_id, {"cameras": ["cam0", "cam7"]})
+    pose = _process(api, alice, trial_id, {"pose": {"model": "nope"}})
+    assert pose.status_code == 422 and pose.json()["detail"]["field"] == "pose.model"
+    assert "'stub'" in pose.json()["detail"]["message"]
+    cams = _process(api, alice, trial_id, {"selection": {"cameras": ["cam0", "cam7"]}})
     assert cams.status_code == 422 and "cam7" in cams.json()["detail"]["message"]
-    one = _process(api, alice, trial_id, {"cameras": ["cam0"]})
-    assert one.status_code == 422 and one.json()["detail"]["field"] == "cameras"
+    one = _process(api, alice, trial_id, {"selection": {"cameras": ["cam0"]}})
+    assert one.status_code == 422 and one.json()["detail"]["field"] == "selection.cameras"
     extra = _process(api, alice, trial_id, {"cutoff": 3})
     assert extra.status_code == 422
-    negative = _process(api, alice, trial_id, {"filter_cutoff_hz": -1})
+    nested_extra = _process(api, alice, trial_id, {"filter": {"cutoff": 3}})
+    assert nested_extra.status_code == 422
+    assert nested_extra.json()["detail"][0]["loc"] == ["body", "filter", "cutoff"]
+    negative = _process(api, alice, trial_id, {"filter": {"cutoff_hz": -1}})
     assert negative.status_code == 422
+    assert negative.json()["detail"][0]["loc"] == ["body", "filter", "cutoff_hz"]
+    odd = _process(api, alice, trial_id, {"filter": {"order": 3}})
+    assert odd.status_code == 422 and odd.json()["detail"]["field"] == "filter"
+    flat = _process(api, alice, trial_id, {"filter_cutoff_hz": 8})
+    assert flat.status_code == 422 and "filter.cutoff_hz" in flat.json()["detail"][0]["msg"]
 
     bare = api.trial(alice, session["id"], name="no uploads")
     missing = _process(api, alice, bare["id"])
@@ -170,8 +186,8 @@ def test_a_refused_enqueue_fails_the_run_and_answers_503(
 def test_pose_override_is_checked(api: Api, alice: Account) -> None:
     session = api.session(alice)
     trial_id = api.uploaded_trial(alice, session["id"])
-    bad = _process(api, alice, trial_id, {"pose": "hrnet-nope"})
-    assert bad.status_code == 422 and bad.json()["detail"]["field"] == "pose"
+    bad = _process(api, alice, trial_id, {"pose": {"model": "hrnet-nope"}})
+    assert bad.status_code == 422 and bad.json()["detail"]["field"] == "pose.model"
     assert "add-pose" in bad.json()["detail"]["message"]
-    run = api.ok(_process(api, alice, trial_id, {"pose": "stub"}), 202)
-    assert run["settings"]["pose"] == "stub"
+    run = api.ok(_process(api, alice, trial_id, {"pose": {"model": "stub"}}), 202)
+    assert run["settings"]["pose"] == {"model": "stub"}

@@ -12,7 +12,7 @@ import { h, replace } from '../dom.js';
 import { SEGMENTS } from './segments.js';
 
 /** Below this confidence a keypoint (and its edges) is not drawn; the pipeline's own default
- * for triangulation (ProcessConfig.min_confidence). */
+ * for triangulation (RunConfig.triangulation.min_confidence). */
 export const HIDE_BELOW = 0.2;
 /** Between HIDE_BELOW and this, keypoints and edges are drawn faint. */
 export const FAINT_BELOW = 0.5;

@@ -1,0 +1,105 @@
+"""The run-overrides schema, generated from `pipeline.config.RunConfig`: one optional field per
+config field, nested as the config is, with the limits of `pipeline.config.LIMITS` (so the
+OpenAPI schema shows the bounds the pipeline enforces). Left out: the default.
+
+Overrides are merged onto the defaults and the whole document is validated once, by
+`RunConfig.from_dict` (services.api.processing).
+"""
+
+from __future__ import annotations
+
+import types
+import typing
+from dataclasses import is_dataclass
+from typing import Annotated, Any, Literal, get_args, get_origin
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictInt,
+    create_model,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from pipeline.config import RunConfig, field_specs
+from services.api.schemas.common import Number, Text
+
+MAX_TEXT = 200
+#: The flat names runs took before the config was nested, and where each one lives now.
+FLAT_NAMES = {
+    "filter_cutoff_hz": "filter.cutoff_hz",
+    "cameras": "selection.cameras",
+    "enhancer": "enhancer.model",
+    "pose": "pose.model",
+}
+
+
+def _model_name(path: str) -> str:
+    return "RunOverrides" + "".join(p.title().replace("_", "") for p in path.split(".") if p)
+
+
+def _annotation(tp: Any, path: str) -> Any:
+    origin, args = get_origin(tp), get_args(tp)
+    if is_dataclass(tp):
+        return overrides_model(tp, path)  # type: ignore[arg-type]
+    if origin in (typing.Union, types.UnionType):
+        (inner,) = [a for a in args if a is not type(None)]
+        return _annotation(inner, path) | None
+    if origin is Literal:
+        return tp
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return list[_annotation(args[0], path)]  # type: ignore[misc]
+        return tuple[tuple(_annotation(a, path) for a in args)]  # type: ignore[misc]
+    simple = {
+        bool: StrictBool,
+        int: StrictInt,
+        float: Number,
+        str: Annotated[Text, Field(max_length=MAX_TEXT)],
+    }
+    if tp in simple:
+        return simple[tp]
+    raise TypeError(f"{path}: no schema for {tp!r}")
+
+
+def overrides_model(cls: type, path: str = "") -> type[BaseModel]:
+    """A pydantic model of ``cls``'s stored fields, every one optional, unknown keys refused."""
+    defs: dict[str, Any] = {}
+    for spec in field_specs(cls, f"{path}." if path else ""):
+        lim = spec.limits
+        bounds = {
+            k: getattr(lim, k) for k in ("gt", "ge", "lt", "le") if getattr(lim, k) is not None
+        }
+        field = Field(default=None, description=lim.description, **bounds)
+        defs[spec.name] = (_annotation(spec.type, spec.path) | None, field)
+    config = ConfigDict(extra="forbid")
+    return create_model(_model_name(path), __config__=config, **defs)
+
+
+def _refuse_flat_names(data: Any) -> Any:
+    if isinstance(data, dict):
+        for old, new in FLAT_NAMES.items():
+            if old in data and not isinstance(data[old], dict):
+                head, leaf = new.split(".")
+                raise PydanticCustomError(
+                    "flat_name",
+                    "{old} is now {new}: send {example}",
+                    {"old": old, "new": new, "example": f'{{"{head}": {{"{leaf}": ...}}}}'},
+                )
+    return data
+
+
+def run_overrides_model() -> type[BaseModel]:
+    base = overrides_model(RunConfig)
+
+    class RunOverrides(base):  # type: ignore[misc, valid-type]
+        """Settings that differ from the defaults, nested as the run's config is; anything left
+        out takes the default."""
+
+        model_config = ConfigDict(extra="forbid", title="RunOverrides")
+        _flat = model_validator(mode="before")(_refuse_flat_names)
+
+    return RunOverrides
