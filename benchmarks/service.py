@@ -109,6 +109,7 @@ def _seed(url: str, settings: Any, config: ServiceBenchConfig, tmp: Path) -> See
     """A user with a token; a session (static + dynamic trials, keypoint uploads, no runs) to
     process; `seed_sessions` more sessions with trials and queued runs; a trial to upload to."""
     from pipeline.camera import cameras_to_dict
+    from pipeline.config import CameraSelection, RunConfig
     from pipeline.enhancer import DEFAULT_ENHANCER
     from pipeline.synthetic.trials import synthesize_trial
     from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
@@ -171,8 +172,7 @@ def _seed(url: str, settings: Any, config: ServiceBenchConfig, tmp: Path) -> See
         static_row = trial_with_uploads(main, "static", TrialKind.STATIC)
         dyn = [trial_with_uploads(main, f"dyn{i}", TrialKind.DYNAMIC) for i in range(n_dynamic)]
         any_trial = any_run = 0
-        settings_ = {"enhancer": DEFAULT_ENHANCER, "filter_cutoff_hz": 12.0}
-        settings_["cameras"] = [c.name for c in cams]
+        settings_ = RunConfig(selection=CameraSelection(tuple(c.name for c in cams))).to_dict()
         for s in range(config.seed_sessions):
             sess = session()
             for i, kind in enumerate((TrialKind.STATIC, TrialKind.DYNAMIC)):

@@ -198,7 +198,7 @@ def step_triangulation(
             }
             for g in filt.gaps
         ],
-        "filter_cutoff_hz": filt.cutoff_hz,
+        "applied_cutoff_hz": filt.cutoff_hz,  # below filter.cutoff_hz when clipped
     }
 
 

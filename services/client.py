@@ -66,19 +66,20 @@ def error_from(response: httpx.Response) -> ApiError:
 def _settings(
     *,
     enhancer: str | None = None,
-    filter_cutoff_hz: float | None = None,
+    cutoff_hz: float | None = None,
     cameras: Iterable[str] | None = None,
     pose: str | None = None,
 ) -> JSON:
+    """Run overrides, nested as the run's config (pipeline.config.RunConfig) is."""
     body: JSON = {}
     if enhancer is not None:
-        body["enhancer"] = enhancer
-    if filter_cutoff_hz is not None:
-        body["filter_cutoff_hz"] = filter_cutoff_hz
+        body["enhancer"] = {"model": enhancer}
+    if cutoff_hz is not None:
+        body["filter"] = {"cutoff_hz": cutoff_hz}
     if cameras is not None:
-        body["cameras"] = list(cameras)
+        body["selection"] = {"cameras": list(cameras)}
     if pose is not None:
-        body["pose"] = pose
+        body["pose"] = {"model": pose}
     return body
 
 

@@ -9,6 +9,7 @@ from typing import Annotated, Any, ParamSpec, TypeVar
 
 import typer
 
+from pipeline.config import help_text
 from services.cli.errors import friendly, stderr
 
 batch_app = typer.Typer(help="Re-run many trials with new settings.", no_args_is_help=True)
@@ -84,9 +85,9 @@ def build_request(
         )
     settings: dict[str, Any] = {}
     if enhancer is not None:
-        settings["enhancer"] = enhancer
+        settings["enhancer"] = {"model": enhancer}
     if cutoff_hz is not None:
-        settings["filter_cutoff_hz"] = cutoff_hz
+        settings["filter"] = {"cutoff_hz": cutoff_hz}
     return flt, settings
 
 
@@ -120,7 +121,10 @@ def reprocess(
         str | None, typer.Option("--enhancer", help="Enhancer for the new runs.")
     ] = None,
     cutoff_hz: Annotated[
-        float | None, typer.Option("--cutoff-hz", help="Filter cutoff (Hz) for the new runs.")
+        float | None,
+        typer.Option(
+            "--cutoff-hz", help=help_text("filter.cutoff_hz", "Filter cutoff (Hz) for the new runs")
+        ),
     ] = None,
     all_users: Annotated[
         bool, typer.Option("--all-users", help="Admins: match every user's trials.")

@@ -40,7 +40,7 @@ def test_batch_reprocess_keeps_both_runs_of_every_trial(pg_stack: E2EStack, tmp_
                 assert api.upload(trial["id"], cam.name, npz)["kind"] == "keypoints"
             trial_ids.append(trial["id"])
 
-        first = api.process_session(session["id"], filter_cutoff_hz=FIRST_CUTOFF_HZ)
+        first = api.process_session(session["id"], cutoff_hz=FIRST_CUTOFF_HZ)
         runs = api.wait_runs([r["id"] for r in first], timeout_s=RUN_TIMEOUT_S)
         assert [r["status"] for r in runs] == ["done"] * N_TRIALS, pg_stack.logs()
 
@@ -71,7 +71,7 @@ def test_batch_reprocess_keeps_both_runs_of_every_trial(pg_stack: E2EStack, tmp_
             trial_runs = api.trial_runs(trial_id)
             assert len(trial_runs) == 2
             assert {r["status"] for r in trial_runs} == {"done"}
-            cutoffs = sorted(r["settings"]["filter_cutoff_hz"] for r in trial_runs)
+            cutoffs = sorted(r["settings"]["filter"]["cutoff_hz"] for r in trial_runs)
             assert cutoffs == [SECOND_CUTOFF_HZ, FIRST_CUTOFF_HZ]
             assert {r["batch_id"] for r in trial_runs} == {None, batch_id}
             current = api.trial(trial_id)["current_run_id"]

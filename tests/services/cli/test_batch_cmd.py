@@ -16,7 +16,7 @@ BATCH = {
     "id": 7,
     "owner_id": 1,
     "filter": {"session_ids": [3]},
-    "settings": {"filter_cutoff_hz": 6.0},
+    "settings": {"filter": {"cutoff_hz": 6.0}},
     "created_at": "2026-01-01T00:00:00Z",
     "run_count": 2,
     "counts": {"queued": 2, "running": 0, "done": 0, "failed": 0},
@@ -66,7 +66,7 @@ def test_reprocess_posts_the_filter_and_prints_the_batch(fake_api: list[httpx.Re
             "created_after": "2026-01-01T00:00:00+00:00",
             "enhancer": "lstm",
         },
-        "settings": {"filter_cutoff_hz": 6.0},
+        "settings": {"filter": {"cutoff_hz": 6.0}},
         "all_users": False,
     }
 

@@ -13,6 +13,7 @@ from functools import cache
 from pathlib import Path
 
 from pipeline.camera import Camera, cameras_to_dict
+from pipeline.config import CameraSelection, RunConfig
 from pipeline.enhancer import DEFAULT_ENHANCER
 from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
@@ -24,7 +25,7 @@ from services.storage import LocalArtifactStore, upload_key
 
 SEED = 3
 RATE_HZ = 60.0
-SETTINGS = {"enhancer": DEFAULT_ENHANCER, "filter_cutoff_hz": 12.0, "cameras": ["cam0", "cam1"]}
+SETTINGS = RunConfig(selection=CameraSelection(("cam0", "cam1"))).to_dict()
 
 
 cameras = fixed_pair
@@ -111,7 +112,7 @@ def queue_run(db, trial: Trial):
         db,
         trial,
         pipeline_version="test",
-        model_versions={"enhancer": {"name": SETTINGS["enhancer"]}},
+        model_versions={"enhancer": {"name": DEFAULT_ENHANCER}},
         settings=SETTINGS,
     )
     capture.set_trial_status(db, trial, TrialStatus.QUEUED)

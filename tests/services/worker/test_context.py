@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.enhancer import DEFAULT_ENHANCER
 from pipeline.errors import PipelineError
 from services.api.dispatch import DispatchError
 from services.db import capture
@@ -49,9 +50,9 @@ def test_a_run_becomes_the_pipeline_inputs(db_url: str, tmp_path: Path) -> None:
     assert ctx.trial.source_kind == "keypoints"
     assert all(p.is_file() and p.is_relative_to(store.root) for p in ctx.trial.sources.values())
     assert ctx.out == store.path_for(run_prefix(ids.session_id, walk.trial_id, walk.run_id))
-    assert ctx.config.enhancer == scene.SETTINGS["enhancer"]
-    assert ctx.config.filter.cutoff_hz == scene.SETTINGS["filter_cutoff_hz"]
-    assert ctx.config.cameras == ("cam0", "cam1")
+    assert ctx.config.to_dict() == scene.SETTINGS  # the stored config, read back whole
+    assert ctx.config.enhancer.model == DEFAULT_ENHANCER
+    assert ctx.config.selection.cameras == ("cam0", "cam1")
     assert ctx.session.subject.height_m == pytest.approx(scene.trial("static").subject.height_m)
 
 

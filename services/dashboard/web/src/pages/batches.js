@@ -50,7 +50,7 @@ function createForm(onCreated) {
   const cutoff = field('New filter cutoff (Hz)', h('input', { id: 'batch-cutoff', type: 'number', step: 'any' }));
   errors.add('filter.session_ids', sessions.input, sessions.error);
   errors.add('filter.enhancer', enhancer.input, enhancer.error);
-  errors.add('settings.filter_cutoff_hz', cutoff.input, cutoff.error);
+  errors.add('settings.filter.cutoff_hz', cutoff.input, cutoff.error);
   const submit = h('button', { type: 'submit', class: 'primary' }, 'Queue batch');
   const form = h(
     'form',
@@ -66,14 +66,14 @@ function createForm(onCreated) {
     const bad = ids.find((id) => !/^\d+$/.test(id) || Number(id) < 1);
     if (bad) errors.set('filter.session_ids', `Not a session id: ${bad}.`);
     const cutoffBad = cutoffError(cutoff.input.value);
-    if (cutoffBad) errors.set('settings.filter_cutoff_hz', cutoffBad);
+    if (cutoffBad) errors.set('settings.filter.cutoff_hz', cutoffBad);
     if (!ids.length && !enhancer.input.value.trim())
       errors.set('filter.session_ids', 'Give session ids or an enhancer.');
     if (errors.any) return;
     const body = { filter: {}, settings: {} };
     if (ids.length) body.filter.session_ids = ids.map(Number);
     if (enhancer.input.value.trim()) body.filter.enhancer = enhancer.input.value.trim();
-    if (cutoff.input.value.trim()) body.settings.filter_cutoff_hz = Number(cutoff.input.value);
+    if (cutoff.input.value.trim()) body.settings.filter = { cutoff_hz: Number(cutoff.input.value) };
     submit.disabled = true;
     try {
       const created = await sendJson('POST', '/batches', body);
@@ -199,7 +199,7 @@ export async function batchPage(ctx) {
           h('td', {}, h('a', { href: `/trials/${run.trial_id}?run=${run.id}` }, `run #${run.id}`)),
           h('td', {}, h('a', { href: `/trials/${run.trial_id}` }, `trial ${run.trial_id}`)),
           h('td', {}, badge(run.status)),
-          h('td', { class: 'num' }, `${formatNumber(run.settings?.filter_cutoff_hz)} Hz`),
+          h('td', { class: 'num' }, `${formatNumber(run.settings?.filter?.cutoff_hz)} Hz`),
           h(
             'td',
             { class: 'small' },

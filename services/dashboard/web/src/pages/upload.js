@@ -190,7 +190,7 @@ export async function uploadPage(ctx) {
     h('input', { id: 'filter-cutoff', type: 'number', min: 0, max: 500, step: 'any', inputmode: 'decimal' }),
     'Butterworth low-pass for the keypoints; empty: the pipeline default.',
   );
-  errors.add('filter_cutoff_hz', cutoff.input, cutoff.error);
+  errors.add('filter.cutoff_hz', cutoff.input, cutoff.error);
 
   const progress = progressView();
   const submit = h('button', { type: 'submit', class: 'primary', id: 'submit-session' }, 'Upload and process');
@@ -211,7 +211,7 @@ export async function uploadPage(ctx) {
         kind: row.kindField.input.value,
         files: Object.fromEntries([...row.files].map(([camera, f]) => [camera, f.input.files[0]])),
       })),
-      cutoffHz: cutoff.input.value.trim() === '' ? null : Number(cutoff.input.value),
+      cutoff_hz: cutoff.input.value.trim() === '' ? null : Number(cutoff.input.value),
     };
   }
 
@@ -220,7 +220,7 @@ export async function uploadPage(ctx) {
       ['subject.name', nameError(v.subject.name)],
       ['subject.height_m', numberError(height.input.value, HEIGHT_RANGE_M, 'm')],
       ['subject.mass_kg', numberError(mass.input.value, MASS_RANGE_KG, 'kg')],
-      ['filter_cutoff_hz', cutoffError(cutoff.input.value)],
+      ['filter.cutoff_hz', cutoffError(cutoff.input.value)],
     ].filter(([, message]) => message);
     if (!calibration.input.files[0]) found.push(['calibration', 'Choose the calibration file.']);
     else if (!calibrationDoc) found.push(['calibration', calibrationProblem ?? 'The calibration could not be read.']);

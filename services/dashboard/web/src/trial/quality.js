@@ -126,7 +126,7 @@ export function qualityPanel(report, ikErrors, { onSeek = null } = {}) {
     h('dt', {}, 'Sync method'),
     h('dd', {}, tri.sync_method ?? '–'),
     h('dt', {}, 'Filter cutoff'),
-    h('dd', {}, tri.filter_cutoff_hz ? `${tri.filter_cutoff_hz} Hz` : '–'),
+    h('dd', {}, tri.applied_cutoff_hz ? `${tri.applied_cutoff_hz} Hz` : '–'),
     ik
       ? [
           h('dt', {}, 'IK marker RMS'),

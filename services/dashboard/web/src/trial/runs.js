@@ -112,8 +112,8 @@ export function runsPanel(trial, runs, { selectedId, picked, comparing, onCompar
           run.id === trial.current_run_id ? h('span', { class: 'muted small' }, ' current') : null,
         ),
         h('td', {}, badge(run.status)),
-        h('td', { class: 'num' }, `${formatNumber(run.settings?.filter_cutoff_hz, 1)} Hz`),
-        h('td', {}, run.settings?.enhancer ?? ''),
+        h('td', { class: 'num' }, `${formatNumber(run.settings?.filter?.cutoff_hz, 1)} Hz`),
+        h('td', {}, run.settings?.enhancer?.model ?? ''),
         h('td', { class: 'small' }, stepNote(run)),
         h('td', { class: 'small', title: formatDate(run.created_at) }, shortDate(run.created_at)),
       ),
@@ -150,8 +150,8 @@ export function processForm(trial, onChanged) {
     h('input', { id: 'rerun-cutoff', type: 'number', step: 'any', min: 0, max: 500 }),
   );
   const enhancer = field('Enhancer', h('input', { id: 'rerun-enhancer', placeholder: 'default' }));
-  errors.add('filter_cutoff_hz', cutoff.input, cutoff.error);
-  errors.add('enhancer', enhancer.input, enhancer.error);
+  errors.add('filter.cutoff_hz', cutoff.input, cutoff.error);
+  errors.add('enhancer.model', enhancer.input, enhancer.error);
   const submit = h('button', { type: 'submit', id: 'process-again' }, 'Process again');
   const form = h(
     'form',
@@ -166,12 +166,12 @@ export function processForm(trial, onChanged) {
     errors.clear();
     const bad = cutoffError(cutoff.input.value);
     if (bad) {
-      errors.set('filter_cutoff_hz', bad);
+      errors.set('filter.cutoff_hz', bad);
       return;
     }
     const body = {};
-    if (cutoff.input.value.trim()) body.filter_cutoff_hz = Number(cutoff.input.value);
-    if (enhancer.input.value.trim()) body.enhancer = enhancer.input.value.trim();
+    if (cutoff.input.value.trim()) body.filter = { cutoff_hz: Number(cutoff.input.value) };
+    if (enhancer.input.value.trim()) body.enhancer = { model: enhancer.input.value.trim() };
     submit.disabled = true;
     try {
       await sendJson('POST', `/trials/${trial.id}/process`, body);

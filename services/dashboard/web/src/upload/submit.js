@@ -131,7 +131,7 @@ async function sendUploads(trial, cameras, sent, errors, progress) {
 }
 
 /**
- * Send the form's `values` ({subject, calibration, cameras, trials, cutoffHz}); returns the
+ * Send the form's `values` ({subject, calibration, cameras, trials, cutoff_hz}); returns the
  * session id once it is queued for processing, or null after recording errors in `errors`.
  * `progress` has step(text) and file(label, fraction | null).
  */
@@ -151,11 +151,11 @@ export async function submitSession(values, sent, errors, progress) {
   }
   if (!ok) return null;
   progress.step('Queueing the session for processing…');
-  const overrides = values.cutoffHz === null ? {} : { filter_cutoff_hz: values.cutoffHz };
+  const overrides = values.cutoff_hz === null ? {} : { filter: { cutoff_hz: values.cutoff_hz } };
   try {
     await sendJson('POST', `/sessions/${sent.session.id}/process`, overrides);
   } catch (exc) {
-    report(errors, exc, { known: ['filter_cutoff_hz'], fallbackKey: 'form' });
+    report(errors, exc, { known: ['filter.cutoff_hz'], fallbackKey: 'form' });
     return null;
   }
   return sent.session.id;

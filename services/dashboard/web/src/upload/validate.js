@@ -4,7 +4,12 @@
 // Same bounds as services/db/subjects.py.
 export const HEIGHT_RANGE_M = [0.5, 2.5];
 export const MASS_RANGE_KG = [10, 300];
-export const CUTOFF_RANGE_HZ = [0, 500]; // exclusive low, inclusive high (RunOverrides)
+/** Run-config limits by key path: the names and bounds of the API's RunOverrides schema
+ * (generated from pipeline/config.py LIMITS; tests/dashboard/test_web_units.py holds them
+ * to the OpenAPI document). */
+export const RUN_LIMITS = {
+  'filter.cutoff_hz': { gt: 0, le: 500, unit: 'Hz' },
+};
 export const VIDEO_EXTENSIONS = ['.mp4', '.mov', '.avi'];
 const MAX_NAME = 200;
 const MAX_CAMERA_NAME = 64;
@@ -24,8 +29,8 @@ export function cutoffError(text) {
   const trimmed = String(text ?? '').trim();
   if (!trimmed) return null; // optional: the pipeline's default
   const value = Number(trimmed);
-  const [lo, hi] = CUTOFF_RANGE_HZ;
-  if (!Number.isFinite(value) || value <= lo || value > hi) return `Must be above ${lo} and at most ${hi} Hz.`;
+  const { gt: lo, le: hi, unit } = RUN_LIMITS['filter.cutoff_hz'];
+  if (!Number.isFinite(value) || value <= lo || value > hi) return `Must be above ${lo} and at most ${hi} ${unit}.`;
   return null;
 }
 
