@@ -26,7 +26,7 @@ from services.db.subjects import create_subject
 from services.settings import get_settings
 
 MODEL_TABLES = set(Base.metadata.tables)
-HEAD = "0002"
+HEAD = "0003"
 
 
 def _tables(url: str) -> set[str]:
@@ -196,7 +196,8 @@ def test_a_subject_without_a_height_survives_0002_and_blocks_its_downgrade(
         assert rows == {"known": 1.7, "auto": None}
         with pytest.raises(RuntimeError, match="1 subject.*no height"):
             downgrade(empty_database_url, "0001")
-        assert _revision(empty_database_url) == HEAD
+        # 0002's downgrade refused; 0003's (data only) may have run before it, on SQLite.
+        assert _revision(empty_database_url) in ("0002", HEAD)
         with engine.begin() as conn:
             conn.execute(text("UPDATE subjects SET height_m = 1.8 WHERE name = 'auto'"))
         downgrade(empty_database_url, "0001")
@@ -204,5 +205,50 @@ def test_a_subject_without_a_height_survives_0002_and_blocks_its_downgrade(
         with engine.connect() as conn:
             rows = dict(conn.execute(text("SELECT name, height_m FROM subjects")).all())
         assert rows == {"known": 1.7, "auto": 1.8}
+    finally:
+        engine.dispose()
+
+
+def test_flat_run_settings_become_the_whole_nested_config(empty_database_url: str) -> None:
+    from dataclasses import replace
+
+    from pipeline.config import CameraSelection, RunConfig
+    from pipeline.filtering import FilterConfig
+    from services.db.batches import create_batch
+    from services.db.runs import settings_hash
+    from services.db.tables import Batch, Run
+
+    flat = {"enhancer": "opencap-v0.3", "filter_cutoff_hz": 8.0, "cameras": ["cam0", "cam1"]}
+    flat["pose"] = "stub"
+    upgrade_head(empty_database_url)
+    engine = make_engine(empty_database_url)
+    try:
+        with Session(engine) as db:
+            user = create_user(db, email="flat@example.org")
+            subject = create_subject(db, owner_id=user.id, name="S", height_m=1.7, mass_kg=70)
+            session = create_session(db, owner_id=user.id, subject_id=subject.id)
+            trial = create_trial(db, session, name="walk", kind=TrialKind.DYNAMIC)
+            batch = create_batch(db, owner_id=user.id, filter={}, settings={"filter_cutoff_hz": 6})
+            run = create_run(db, trial, pipeline_version="0", model_versions={}, settings=flat)
+            db.commit()
+            run_id, batch_id = run.id, batch.id
+        downgrade(empty_database_url, "0002")  # the flat rows, as 0002 left them
+        upgrade_head(empty_database_url)
+        with Session(engine) as db:
+            run = db.get_one(Run, run_id)
+            config = RunConfig.from_dict(run.settings)
+            expected = RunConfig(
+                selection=CameraSelection(("cam0", "cam1")), filter=FilterConfig(cutoff_hz=8.0)
+            )
+            assert config.pose.model == "stub" and config.enhancer.model == "opencap-v0.3"
+            assert config == replace(expected, pose=config.pose, ik_workers=config.ik_workers)
+            assert run.settings == config.to_dict()
+            assert run.settings_hash == settings_hash(run.settings)
+            assert db.get_one(Batch, batch_id).settings == {"filter": {"cutoff_hz": 6}}
+        downgrade(empty_database_url, "0002")
+        with Session(engine) as db:
+            run = db.get_one(Run, run_id)
+            assert run.settings == flat and run.settings_hash == settings_hash(flat)
+            assert db.get_one(Batch, batch_id).settings == {"filter_cutoff_hz": 6}
     finally:
         engine.dispose()
