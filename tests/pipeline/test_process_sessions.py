@@ -15,8 +15,12 @@ from pipeline.synthetic.faults import Faults, write_fault_session
 def test_a_12_frame_static_trial_scales_the_model(tmp_path: Path) -> None:
     root = write_fault_session(tmp_path / "s", Faults(), n_cameras=2, static_frames=12)
     session = load_session(root)
-    reports = process_session(session, tmp_path / "out", RunConfig())
+    config = RunConfig()
+    reports = process_session(session, tmp_path / "out", config)
     static, walk = reports["static"], reports["walk"]
+    # Each report holds the whole config, and it reads back as the config that ran.
+    assert static["config"] == walk["config"] == config.to_dict()
+    assert RunConfig.from_dict(walk["config"]) == config
     assert static["status"] == "done", static.get("error")
     assert walk["status"] == "done", walk.get("error")
     sync = static["steps"]["triangulation"]["sync"]["cam1"]

@@ -9,10 +9,12 @@ import json
 import pytest
 from sqlalchemy import select
 
+from pipeline.config import RunConfig
 from pipeline.io.mot import read_mot
 from pipeline.metrics import kinematic_error
 from services.db.engine import session_scope
 from services.db.enums import ArtifactKind, RunStatus, StepName, StepStatus, TrialKind
+from services.db.runs import settings_hash
 from services.db.tables import Run, RunStep
 from tests.services.worker import scene
 from tests.services.worker.conftest import Stack, artifact_rows, wait_runs
@@ -67,6 +69,11 @@ def test_a_session_without_a_static_trial_scales_on_the_dynamic_trial(
 
     report = _report(sqlite_stack, run_id)
     assert report["status"] == "done"
+    # The stored config reproduces the run exactly: read back whole, same hash, and what the
+    # pipeline reports it ran.
+    again = RunConfig.from_dict(run.settings)
+    assert again.to_dict() == run.settings and settings_hash(again.to_dict()) == run.settings_hash
+    assert report["config"] == run.settings == report["settings"]
     scaled_on = report["steps"]["scaling"]["scaled_on"]
     assert scaled_on["kind"] == "dynamic" and scaled_on["frames"] > 0
     assert "scaling" in report["seconds"] and "ik" in report["seconds"]
