@@ -34,9 +34,9 @@ def test_process_from_video_to_kinematics(session_dir: Path, tmp_path: Path) -> 
         report = json.loads((out / trial / "report.json").read_text())
         assert report["status"] == "done"
         assert report["versions"]["enhancer"] == DEFAULT_ENHANCER
-        assert report["config"]["pose"] == "stub"
+        assert report["config"]["pose"] == {"model": "stub"}
         # the two dynamic trials ran side by side, sharing the two workers
-        assert report["config"]["ik_workers"] == (2 if trial == "static" else 1)
+        assert report["resources"]["ik_workers"] == (2 if trial == "static" else 1)
         assert {"pose:cam0", "pose:cam1", "triangulation", "enhancement"} <= set(report["seconds"])
         assert (out / trial / "keypoints.trc").is_file()
         assert (out / trial / "markers.trc").is_file()
