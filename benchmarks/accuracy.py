@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
+from pipeline.enhancer import enhance
 from pipeline.metrics import kinematic_error
 from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.stage_configs import DEFAULT_ENHANCER, EnhancerConfig
 from pipeline.synthetic.motions import MOTIONS
 from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories

@@ -22,11 +22,10 @@ from typing import Any
 import numpy as np
 
 from pipeline.config import CameraSelection, RunConfig
-from pipeline.enhancer import EnhancerConfig
 from pipeline.io.mot import read_mot
 from pipeline.process import process_session
 from pipeline.session import Session, load_session
-from pipeline.sync.velocity import SyncConfig
+from pipeline.stage_configs import EnhancerConfig, SyncConfig
 
 #: Pelvis tilt/list, hip flexion/adduction/rotation, knee and ankle angle, both sides.
 DOFS: tuple[str, ...] = (

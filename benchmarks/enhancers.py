@@ -26,10 +26,11 @@ import numpy as np
 
 from benchmarks.accuracy import BENCH_SEED, AccuracyConfig
 from models.registry import load_registry
-from pipeline.enhancer import EnhancerConfig, enhance, load_enhancer
+from pipeline.enhancer import enhance, load_enhancer
 from pipeline.errors import PipelineError
 from pipeline.metrics import kinematic_error
 from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.stage_configs import EnhancerConfig
 from pipeline.synthetic.motions import MOTIONS
 from pipeline.synthetic.trials import Subject, SyntheticTrial, synthesize_trial
 from pipeline.trajectories import MarkerTrajectories

@@ -39,7 +39,7 @@ from pipeline.markers import (
     ROTATIONAL_DOFS,
     TRANSLATIONAL_DOFS,
 )
-from pipeline.opensim.kinematics import IKConfig, IKResult, run_ik, scale_model
+from pipeline.opensim.kinematics import IKResult, run_ik, scale_model
 from pipeline.opensim.setup import (
     add_markers,
     load_model,
@@ -47,6 +47,7 @@ from pipeline.opensim.setup import (
     markerset_files,
     scale_uniformly,
 )
+from pipeline.stage_configs import IKConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 SCALE = 1.08

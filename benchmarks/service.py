@@ -110,7 +110,7 @@ def _seed(url: str, settings: Any, config: ServiceBenchConfig, tmp: Path) -> See
     process; `seed_sessions` more sessions with trials and queued runs; a trial to upload to."""
     from pipeline.camera import cameras_to_dict
     from pipeline.config import CameraSelection, RunConfig
-    from pipeline.enhancer import DEFAULT_ENHANCER
+    from pipeline.stage_configs import DEFAULT_ENHANCER
     from pipeline.synthetic.trials import synthesize_trial
     from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
     from services.db import accounts, capture, runs, subjects

@@ -50,7 +50,7 @@ from pipeline.process import (
     trial_dir,
 )
 from pipeline.session import Session, load_session
-from pipeline.sync.velocity import SyncConfig
+from pipeline.stage_configs import SyncConfig
 
 Progress = Callable[[str], None]
 

@@ -18,13 +18,16 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from typing import Any, Literal, NamedTuple, get_args, get_origin, get_type_hints
 
-from pipeline.enhancer import EnhancerConfig
 from pipeline.errors import ConfigError, PipelineError
-from pipeline.filtering import FilterConfig
-from pipeline.opensim.kinematics import IKConfig, ScalingConfig
 from pipeline.parallel import default_workers
-from pipeline.sync.velocity import SyncConfig
-from pipeline.view_agreement import ViewAgreementConfig
+from pipeline.stage_configs import (
+    EnhancerConfig,
+    FilterConfig,
+    IKConfig,
+    ScalingConfig,
+    SyncConfig,
+    ViewAgreementConfig,
+)
 
 #: Triangulation needs two views.
 MIN_CAMERAS = 2

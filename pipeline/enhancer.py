@@ -12,7 +12,6 @@ import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Final
 
 import numpy as np
 import onnxruntime as ort
@@ -33,40 +32,13 @@ from pipeline.markers import (
     BODY_RESPONSES,
     ROOT_PAIR,
 )
+from pipeline.stage_configs import DEFAULT_ENHANCER, DEFAULT_ENHANCERS, EnhancerConfig
 from pipeline.trajectories import MarkerTrajectories
 
 log = logging.getLogger(__name__)
 
-#: The default enhancer per 2D pose layout, chosen by measurement: the one that wins on real
-#: detectors' keypoints and on `markerflow bench enhancers` together. markerflow-lstm wins the
-#: synthetic benchmark but lost on a real recording's OpenPose keypoints (12.5° from Pose2Sim's
-#: joint angles against v0.3's 8.9°; issue 12), so v0.3 stays the default for every layout
-#: it covers until ours wins there. (Ours wins bench enhancers' placement condition too, so
-#: placement alone does not explain the real-data loss.) COCO-17 has no feet: no enhancer
-#: covers it, and enhancing it fails with a message.
-DEFAULT_ENHANCERS: Final[dict[str, str]] = {
-    "body-25": "opencap-v0.3",
-    "halpe-26": "opencap-v0.3",
-    "coco-wholebody-133": "opencap-v0.3",
-    "body-25b": "opencap-v0.3",
-    "blazepose-33": "opencap-v0.3",  # small toes derived (pipeline.pose.blazepose_decoding)
-}
-#: The default for markerflow's 20 keypoints whatever layout they came from (every layout in
-#: DEFAULT_ENHANCERS agrees today); runs store the enhancer they used.
-DEFAULT_ENHANCER: Final[str] = DEFAULT_ENHANCERS["body-25"]
 HEIGHT_RANGE_M = (0.5, 2.5)
 MASS_RANGE_KG = (10.0, 300.0)
-
-
-@dataclass(frozen=True)
-class EnhancerConfig:
-    model: str = DEFAULT_ENHANCER
-    #: Keypoint gaps up to this long are interpolated (PCHIP) before enhancement.
-    max_gap_s: float = 0.2
-    #: Fewer valid frames than this is refused: an LSTM needs context.
-    min_valid_frames: int = 10
-    #: onnxruntime intra-op threads per session; explicit so worker processes don't oversubscribe.
-    intra_op_threads: int = 1
 
 
 @dataclass(frozen=True)

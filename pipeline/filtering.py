@@ -22,29 +22,8 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
 from pipeline.errors import FilteringError, InputShapeError
-from pipeline.gaps import GapMethod, fill_short_gaps, find_runs
-
-
-@dataclass(frozen=True)
-class FilterConfig:
-    """``order``: effective order of the zero-phase filter (even); ``method``: gap filler."""
-
-    cutoff_hz: float = 12.0
-    order: int = 4
-    max_gap_s: float = 0.2
-    method: GapMethod = "pchip"
-
-    def __post_init__(self) -> None:
-        if not self.cutoff_hz > 0:
-            raise FilteringError(f"cutoff_hz must be positive, got {self.cutoff_hz}")
-        if self.order < 2 or self.order % 2:
-            raise FilteringError(
-                f"order must be even and >= 2 (forwards-backwards doubles it), got {self.order}"
-            )
-        if not self.max_gap_s >= 0:
-            raise FilteringError(f"max_gap_s must be >= 0, got {self.max_gap_s}")
-        if self.method not in ("pchip", "cubic"):
-            raise FilteringError(f"method must be 'pchip' or 'cubic', got {self.method!r}")
+from pipeline.gaps import fill_short_gaps, find_runs
+from pipeline.stage_configs import FilterConfig, GapMethod
 
 
 class Gap(NamedTuple):

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numpy as np
 from scipy.interpolate import CubicSpline, PchipInterpolator
 
-GapMethod = Literal["cubic", "pchip"]
+from pipeline.stage_configs import GapMethod
 
 
 def find_runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -20,22 +20,14 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.camera import Camera
 from pipeline.gaps import find_runs
 from pipeline.markers import KEYPOINTS
+from pipeline.stage_configs import LeftRightConfig
 from pipeline.triangulation import triangulate
-
-
-@dataclass(frozen=True)
-class LeftRightConfig:
-    min_gain: float = 2.0
-    min_gain_px: float = 1.0
-    #: None: one more than the cameras (each pass fixes the surest camera per frame).
-    passes: int | None = None
 
 
 def mirror_indices(names: Sequence[str] = KEYPOINTS) -> np.ndarray:

@@ -350,7 +350,7 @@ def process_trial(
         "seconds": {},
         "versions": _versions(config),
         "config": config.to_dict(),
-        "resources": {"ik_workers": config.ik_workers},  # not part of the config: no result
+        "resources": {"ik_workers": config.ik_workers},  # a resource: changes no result
         "status": "done",
     }
     plan: list[tuple[str, Callable[[], dict[str, Any]]]] = [

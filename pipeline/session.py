@@ -37,7 +37,7 @@ from pipeline.camera import Camera, cameras_from_dict
 from pipeline.enhancer import HEIGHT_RANGE_M, MASS_RANGE_KG
 from pipeline.errors import PipelineError, SessionError, UnknownLayoutError
 from pipeline.pose.layouts import get_layout
-from pipeline.sync.velocity import SYNC_METHODS, SyncMethod
+from pipeline.stage_configs import SYNC_METHODS, SyncMethod
 
 SESSION_FORMAT = "markerflow-session"
 TrialKind = Literal["static", "dynamic"]

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import combinations
 from typing import Any
 
@@ -28,20 +28,12 @@ import numpy as np
 
 from pipeline.camera import Camera
 from pipeline.gaps import fill_short_gaps, find_runs
-from pipeline.left_right import LeftRightConfig, fix_left_right
+from pipeline.left_right import fix_left_right
+from pipeline.stage_configs import ViewAgreementConfig
 from pipeline.triangulation import triangulate
 
 #: The image diagonal at which ``max_reproj_px`` applies as given (1920x1080).
 REFERENCE_DIAGONAL_PX = float(np.hypot(1920, 1080))
-
-
-@dataclass(frozen=True)
-class ViewAgreementConfig:
-    error_multiple: float = 3.0
-    outlier_ratio: float = 1.5
-    max_flagged_gap_s: float = 0.2
-    fix_left_right: bool = True
-    left_right: LeftRightConfig = field(default_factory=LeftRightConfig)
 
 
 @dataclass(frozen=True, eq=False)

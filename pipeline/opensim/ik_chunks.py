@@ -33,8 +33,9 @@ import numpy as np
 from pipeline.io.mot import write_mot
 from pipeline.io.trc import write_trc
 from pipeline.markers import TRANSLATIONAL_DOFS
-from pipeline.opensim.kinematics import IKConfig, IKResult, run_ik, write_marker_errors
+from pipeline.opensim.kinematics import IKResult, run_ik, write_marker_errors
 from pipeline.parallel import check_workers, process_pool
+from pipeline.stage_configs import IKConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 log = logging.getLogger(__name__)

@@ -20,7 +20,7 @@ import logging
 import time
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -54,12 +54,8 @@ from pipeline.opensim.setup import (
     trim_for_ik,
     visible_markers,
 )
-from pipeline.opensim.static_window import (
-    StaticWindow,
-    StaticWindowConfig,
-    check_units,
-    find_static_window,
-)
+from pipeline.opensim.static_window import StaticWindow, check_units, find_static_window
+from pipeline.stage_configs import IKConfig, ScalingConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 log = logging.getLogger(__name__)
@@ -69,42 +65,6 @@ HEIGHT_RANGE_M = (0.5, 2.5)
 #: 1.58 m, 0.93 of that, as anthropometric tables have it.
 GENERIC_HEIGHT_M = 1.70
 MASS_RANGE_KG = (10.0, 300.0)
-
-
-@dataclass(frozen=True)
-class ScalingConfig:
-    """Plausibility bounds for the scale factors, and the still-window search."""
-
-    min_factor: float = 0.5
-    max_factor: float = 1.6
-    max_left_right_mismatch: float = 0.20
-    max_height_mismatch: float = 0.20
-    static_window: StaticWindowConfig = field(default_factory=StaticWindowConfig)
-    match_static_pose: bool = True
-    static_pose_ik: bool = True
-    opensim_log_level: str = "info"
-
-
-#: Both Pose2Sim IK setups hold L5_S1_Flex_Ext at 0 with weight 0.1. OpenSim divides the marker
-#: weights by their sum but not coordinate-task weights, so that prior outweighs every marker
-#: ~100x and locks lumbar flexion: 10 deg of true flexion came out as 0.1 deg, 6 mm off the
-#: markers. The torso markers determine it well, so the task is off by default.
-TASK_WEIGHTS = (("L5_S1_Flex_Ext", 0.0),)
-
-
-@dataclass(frozen=True)
-class IKConfig:
-    """``accuracy`` 1e-7 converges (the setups' 1e-5 left the demo's arm_rot_r 11.7 deg off,
-    by the frame IK began at). ``task_weights`` overrides the setup's by marker or coordinate
-    name (0: off); frames seeing under ``min_markers_per_frame`` IK markers are skipped.
-    ``trim_model``/``unclamp``: see opensim_setup.trim_for_ik."""
-
-    accuracy: float = 1e-7
-    trim_model: bool = True
-    unclamp: bool = True
-    task_weights: tuple[tuple[str, float], ...] = TASK_WEIGHTS
-    min_markers_per_frame: int = 1
-    opensim_log_level: str = "info"
 
 
 @dataclass(frozen=True)

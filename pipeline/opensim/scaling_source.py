@@ -11,12 +11,8 @@ from pathlib import Path
 from pipeline.errors import StaticTrialError
 from pipeline.io.trc import read_trc
 from pipeline.opensim.setup import markerset_files, to_model_names
-from pipeline.opensim.static_window import (
-    StaticWindow,
-    StaticWindowConfig,
-    find_static_window,
-    stillest_windows,
-)
+from pipeline.opensim.static_window import StaticWindow, find_static_window, stillest_windows
+from pipeline.stage_configs import StaticWindowConfig
 from pipeline.trajectories import MarkerTrajectories
 
 #: Window taken from a dynamic trial: short, since a moving subject is still only briefly.

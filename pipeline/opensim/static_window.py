@@ -29,8 +29,9 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from pipeline.errors import ScalingError, StaticTrialError
-from pipeline.filtering import FilterConfig, filter_trajectories
+from pipeline.filtering import filter_trajectories
 from pipeline.markers import ROOT, ROOT_PAIR
+from pipeline.stage_configs import FilterConfig, StaticWindowConfig
 from pipeline.trajectories import MarkerTrajectories
 
 #: Fallback roots, tried in order when ``midHip`` is absent: hip keypoints, then pelvis markers.
@@ -38,24 +39,6 @@ PELVIS_MARKERS: tuple[tuple[str, ...], ...] = (
     ROOT_PAIR,
     ("r.ASIS_study", "L.ASIS_study", "r.PSIS_study", "L.PSIS_study"),
 )
-
-
-@dataclass(frozen=True)
-class StaticWindowConfig:
-    """Defaults follow OpenCap: 1 s window, 3 mm start, +1 mm steps, 15 mm at most."""
-
-    window_s: float = 1.0
-    min_window_s: float = 0.5
-    window_step_s: float = 0.1
-    start_threshold_mm: float = 3.0
-    threshold_step_mm: float = 1.0
-    max_threshold_mm: float = 15.0
-    min_marker_fraction: float = 0.8
-    #: A trial shorter than ``min_window_s`` (a 0.2 s static trial) is searched with windows
-    #: of its own length down to this many frames.
-    min_frames: int = 5
-    #: Low-pass applied before measuring motion; ``None`` measures the raw trajectories.
-    smoothing_cutoff_hz: float | None = 1.0
 
 
 @dataclass(frozen=True)

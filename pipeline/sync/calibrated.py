@@ -26,8 +26,9 @@ import numpy as np
 
 from pipeline.camera import Camera
 from pipeline.errors import InputShapeError, SyncError
+from pipeline.stage_configs import SyncConfig
 from pipeline.sync.lag_scan import DltView, dlt_view, reprojection_curve
-from pipeline.sync.velocity import HINT, SyncConfig, SyncResult, common_spans
+from pipeline.sync.velocity import HINT, SyncResult, common_spans
 
 #: Lags this close to the best one are its own lobe, not a rival.
 _LOBE_FRAMES = 2

@@ -15,57 +15,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from scipy.signal import correlate, correlation_lags, find_peaks
 
 from pipeline.errors import InputShapeError, SyncError
+from pipeline.stage_configs import SyncConfig
 
 HINT = "ask the subject to raise a hand quickly at the start of the recording"
-
-
-#: ``auto``: coarse-to-fine search that tries lag 0 first (cheap when the cameras are in
-#: step); ``none``: hardware-synced cameras, every offset 0; ``reprojection``: every lag.
-SyncMethod = Literal["auto", "none", "reprojection"]
-SYNC_METHODS: tuple[str, ...] = ("auto", "none", "reprojection")
-
-
-@dataclass(frozen=True)
-class SyncConfig:
-    """``min_peak_margin``: how far the best correlation peak must beat the next local peak.
-
-    ``method`` picks the calibrated search (:data:`SyncMethod`). ``auto`` scans every
-    ``coarse_step_frames``-th lag on ``coarse_frames`` frames and ``coarse_keypoints``
-    keypoints, then evaluates in full the ``max_candidates`` coarse lags within
-    ``coarse_tolerance`` times the best, and descends to the nearest local minimum.
-    """
-
-    max_lag_frames: int = 60
-    method: SyncMethod = "auto"
-    coarse_step_frames: int = 4
-    coarse_frames: int = 40
-    coarse_keypoints: int = 10
-    coarse_tolerance: float = 1.5
-    max_candidates: int = 3
-    #: ``auto`` scans every lag when its best rival is within this factor of the winner.
-    clear_margin: float = 1.1
-    min_confidence: float = 0.3
-    min_overlap_frames: int = 30
-    min_peak_correlation: float = 0.3
-    min_peak_margin: float = 0.05
-    min_motion: float = 1e-3
-
-    def __post_init__(self) -> None:
-        if self.method not in SYNC_METHODS:
-            raise SyncError(f"sync must be one of {', '.join(SYNC_METHODS)}, got {self.method!r}")
-        if self.coarse_step_frames < 1 or self.max_candidates < 1:
-            raise SyncError("coarse_step_frames and max_candidates must be >= 1")
-        if self.max_lag_frames < 1 or self.min_overlap_frames < 3:
-            raise SyncError(
-                f"max_lag_frames must be >= 1 and min_overlap_frames >= 3, got "
-                f"{self.max_lag_frames} and {self.min_overlap_frames}"
-            )
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from pipeline.enhancer import DEFAULT_ENHANCER
+from pipeline.stage_configs import DEFAULT_ENHANCER
 from services.cli.bench_faults_cmd import faults as bench_faults
 from services.cli.bench_service_cmd import service as bench_service
 from services.cli.bench_speed_cmd import speed as bench_speed

@@ -10,10 +10,11 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
+from pipeline.enhancer import enhance
 from pipeline.io.trc import write_trc
 from pipeline.metrics import kinematic_error
 from pipeline.opensim.kinematics import run_ik, scale_model
+from pipeline.stage_configs import DEFAULT_ENHANCER, EnhancerConfig
 from pipeline.synthetic.trials import synthesize_trial, write_trial
 from services.cli.errors import friendly
 from services.cli.progress import step_progress

@@ -8,8 +8,9 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
+from pipeline.enhancer import enhance
 from pipeline.io.trc import read_trc, write_trc
+from pipeline.stage_configs import DEFAULT_ENHANCER, EnhancerConfig
 from services.cli.errors import friendly
 
 console = Console()

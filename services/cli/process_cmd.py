@@ -14,7 +14,7 @@ from pipeline.config import RunConfig, default_of, help_text
 from pipeline.parallel import default_workers
 from pipeline.process import process_session
 from pipeline.session import load_session
-from pipeline.sync.velocity import SyncMethod
+from pipeline.stage_configs import SyncMethod
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
 

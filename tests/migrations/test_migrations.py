@@ -213,7 +213,7 @@ def test_flat_run_settings_become_the_whole_nested_config(empty_database_url: st
     from dataclasses import replace
 
     from pipeline.config import CameraSelection, RunConfig
-    from pipeline.filtering import FilterConfig
+    from pipeline.stage_configs import FilterConfig
     from services.db.batches import create_batch
     from services.db.runs import settings_hash
     from services.db.tables import Batch, Run

@@ -6,9 +6,10 @@ import onnxruntime as ort
 import pytest
 
 from models.registry import load_registry
-from pipeline.enhancer import EnhancerConfig, enhance, load_enhancer, providers
+from pipeline.enhancer import enhance, load_enhancer, providers
 from pipeline.errors import InsufficientDataError, MissingKeypointsError, SubjectError
 from pipeline.markers import ANATOMICAL_MARKERS, BODY_FEATURES, BODY_RESPONSES, KEYPOINTS
+from pipeline.stage_configs import EnhancerConfig
 from pipeline.trajectories import MarkerTrajectories
 
 V03 = EnhancerConfig(model="opencap-v0.3")
@@ -147,8 +148,9 @@ def test_our_model_honours_the_same_contract() -> None:
 def test_the_default_is_v03_for_every_layout_it_covers() -> None:
     """Issue 12: ours lost on real detectors' keypoints, so v0.3 stays the default."""
     from models.registry import load_registry
-    from pipeline.enhancer import DEFAULT_ENHANCER, DEFAULT_ENHANCERS, default_enhancer
+    from pipeline.enhancer import default_enhancer
     from pipeline.pose.layouts import LAYOUTS, to_markerflow
+    from pipeline.stage_configs import DEFAULT_ENHANCER, DEFAULT_ENHANCERS
 
     registered = {e.name for e in load_registry().of_kind("enhancer")}
     assert set(DEFAULT_ENHANCERS.values()) <= registered

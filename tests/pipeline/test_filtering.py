@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from pipeline.errors import FilteringError, InputShapeError
-from pipeline.filtering import FilterConfig, Gap, Segment, filter_trajectories
+from pipeline.filtering import Gap, Segment, filter_trajectories
+from pipeline.stage_configs import FilterConfig
 
 RATE_HZ = 100.0
 

@@ -7,7 +7,7 @@ import pytest
 from pipeline.config import RunConfig
 from pipeline.process import process_session
 from pipeline.session import load_session
-from pipeline.sync.velocity import SyncConfig
+from pipeline.stage_configs import SyncConfig
 from pipeline.synthetic.faults import Faults, write_fault_session
 
 

@@ -8,8 +8,9 @@ import torch
 
 import pipeline.enhancer as enhancer_module
 from models.registry import parse_manifest
-from pipeline.enhancer import EnhancerConfig, enhance
+from pipeline.enhancer import enhance
 from pipeline.markers import ANATOMICAL_MARKERS
+from pipeline.stage_configs import EnhancerConfig
 from pipeline.synthetic.trials import synthesize_trial
 from training.augment import PARTS
 from training.card import build_card

@@ -10,7 +10,7 @@ import pytest
 from pipeline.io.mot import read_mot
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, TRANSLATIONAL_DOFS
 from pipeline.opensim.ik_chunks import ChunkConfig, chunk_spans, run_ik_chunked
-from pipeline.opensim.kinematics import IKConfig, run_ik
+from pipeline.opensim.kinematics import run_ik
 from pipeline.opensim.setup import (
     add_markers,
     load_model,
@@ -18,6 +18,7 @@ from pipeline.opensim.setup import (
     markerset_files,
     scale_uniformly,
 )
+from pipeline.stage_configs import IKConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 

@@ -18,14 +18,7 @@ from pipeline.markers import (
     ROTATIONAL_DOFS,
     TRANSLATIONAL_DOFS,
 )
-from pipeline.opensim.kinematics import (
-    IKConfig,
-    ScalingConfig,
-    ScalingResult,
-    check_scale_factors,
-    run_ik,
-    scale_model,
-)
+from pipeline.opensim.kinematics import ScalingResult, check_scale_factors, run_ik, scale_model
 from pipeline.opensim.setup import (
     add_markers,
     load_model,
@@ -33,6 +26,7 @@ from pipeline.opensim.setup import (
     markerset_files,
     scale_uniformly,
 )
+from pipeline.stage_configs import IKConfig, ScalingConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 SCALE = 1.08

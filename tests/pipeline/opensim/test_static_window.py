@@ -6,11 +6,8 @@ import numpy as np
 import pytest
 
 from pipeline.errors import StaticTrialError
-from pipeline.opensim.static_window import (
-    StaticWindowConfig,
-    find_static_window,
-    find_stillest_window,
-)
+from pipeline.opensim.static_window import find_static_window, find_stillest_window
+from pipeline.stage_configs import StaticWindowConfig
 from pipeline.trajectories import MarkerTrajectories
 
 RATE_HZ = 30.0

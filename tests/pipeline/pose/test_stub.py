@@ -12,7 +12,8 @@ from pipeline.pose.keypoint_files import read_keypoints_npz, write_keypoints_npz
 from pipeline.pose.layouts import BODY_25
 from pipeline.pose.result import PoseEstimator, PoseResult
 from pipeline.pose.stub import BODY25_INDEX, StubConfig, StubDetector, detect_disks
-from pipeline.sync.velocity import SyncConfig, synchronize
+from pipeline.stage_configs import SyncConfig
+from pipeline.sync.velocity import synchronize
 from pipeline.synthetic.render import (
     RenderConfig,
     background_image,

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from pipeline.errors import SyncError
+from pipeline.stage_configs import SyncConfig
 from pipeline.sync.calibrated import synchronize_calibrated
-from pipeline.sync.velocity import SyncConfig
 from pipeline.synthetic.rig import trial_offsets, virtual_rig
 from pipeline.synthetic.trials import synthesize_trial
 

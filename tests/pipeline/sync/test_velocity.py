@@ -4,7 +4,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from pipeline.camera import Camera
 from pipeline.errors import InputShapeError, SyncError
-from pipeline.sync.velocity import SyncConfig, speed_signal, synchronize, trim_to_common_span
+from pipeline.stage_configs import SyncConfig
+from pipeline.sync.velocity import speed_signal, synchronize, trim_to_common_span
 
 K_CAM = np.array([[1000.0, 0.0, 640.0], [0.0, 1000.0, 360.0], [0.0, 0.0, 1.0]])
 #: A 15-point stick figure standing at the origin (metres, Y up).

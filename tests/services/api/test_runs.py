@@ -3,7 +3,7 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 
 from pipeline.config import CameraSelection, RunConfig
-from pipeline.filtering import FilterConfig
+from pipeline.stage_configs import FilterConfig
 from services.api.app import create_app
 from services.api.dispatch import RecordingDispatcher
 from services.db import capture, runs

@@ -4,7 +4,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from pipeline.enhancer import DEFAULT_ENHANCER
+from pipeline.stage_configs import DEFAULT_ENHANCER
 from pipeline.synthetic.sessions import SessionConfig, write_session
 from services.cli.main import app
 

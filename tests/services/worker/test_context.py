@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.enhancer import DEFAULT_ENHANCER
 from pipeline.errors import PipelineError
+from pipeline.stage_configs import DEFAULT_ENHANCER
 from services.api.dispatch import DispatchError
 from services.db import capture
 from services.db.engine import session_scope

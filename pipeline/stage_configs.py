@@ -1,0 +1,202 @@
+"""The stages' own configs, in one module free of numpy, scipy, OpenSim and onnxruntime, so
+the API can build its run-overrides schema (and the CLI its options) without loading them.
+Each stage's module uses its config from here; pipeline.config gathers them into RunConfig.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Final, Literal
+
+from pipeline.errors import FilteringError, SyncError
+
+# Gap filling (pipeline.gaps).
+
+GapMethod = Literal["cubic", "pchip"]
+
+
+# Camera sync (pipeline.sync.velocity).
+
+#: ``auto``: coarse-to-fine search that tries lag 0 first (cheap when the cameras are in
+#: step); ``none``: hardware-synced cameras, every offset 0; ``reprojection``: every lag.
+SyncMethod = Literal["auto", "none", "reprojection"]
+SYNC_METHODS: tuple[str, ...] = ("auto", "none", "reprojection")
+
+
+@dataclass(frozen=True)
+class SyncConfig:
+    """``min_peak_margin``: how far the best correlation peak must beat the next local peak.
+
+    ``method`` picks the calibrated search (:data:`SyncMethod`). ``auto`` scans every
+    ``coarse_step_frames``-th lag on ``coarse_frames`` frames and ``coarse_keypoints``
+    keypoints, then evaluates in full the ``max_candidates`` coarse lags within
+    ``coarse_tolerance`` times the best, and descends to the nearest local minimum.
+    """
+
+    max_lag_frames: int = 60
+    method: SyncMethod = "auto"
+    coarse_step_frames: int = 4
+    coarse_frames: int = 40
+    coarse_keypoints: int = 10
+    coarse_tolerance: float = 1.5
+    max_candidates: int = 3
+    #: ``auto`` scans every lag when its best rival is within this factor of the winner.
+    clear_margin: float = 1.1
+    min_confidence: float = 0.3
+    min_overlap_frames: int = 30
+    min_peak_correlation: float = 0.3
+    min_peak_margin: float = 0.05
+    min_motion: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if self.method not in SYNC_METHODS:
+            raise SyncError(f"sync must be one of {', '.join(SYNC_METHODS)}, got {self.method!r}")
+        if self.coarse_step_frames < 1 or self.max_candidates < 1:
+            raise SyncError("coarse_step_frames and max_candidates must be >= 1")
+        if self.max_lag_frames < 1 or self.min_overlap_frames < 3:
+            raise SyncError(
+                f"max_lag_frames must be >= 1 and min_overlap_frames >= 3, got "
+                f"{self.max_lag_frames} and {self.min_overlap_frames}"
+            )
+
+
+# Low-pass filtering (pipeline.filtering).
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """``order``: effective order of the zero-phase filter (even); ``method``: gap filler."""
+
+    cutoff_hz: float = 12.0
+    order: int = 4
+    max_gap_s: float = 0.2
+    method: GapMethod = "pchip"
+
+    def __post_init__(self) -> None:
+        if not self.cutoff_hz > 0:
+            raise FilteringError(f"cutoff_hz must be positive, got {self.cutoff_hz}")
+        if self.order < 2 or self.order % 2:
+            raise FilteringError(
+                f"order must be even and >= 2 (forwards-backwards doubles it), got {self.order}"
+            )
+        if not self.max_gap_s >= 0:
+            raise FilteringError(f"max_gap_s must be >= 0, got {self.max_gap_s}")
+        if self.method not in ("pchip", "cubic"):
+            raise FilteringError(f"method must be 'pchip' or 'cubic', got {self.method!r}")
+
+
+# Left/right swap fixing (pipeline.left_right).
+
+
+@dataclass(frozen=True)
+class LeftRightConfig:
+    min_gain: float = 2.0
+    min_gain_px: float = 1.0
+    #: None: one more than the cameras (each pass fixes the surest camera per frame).
+    passes: int | None = None
+
+
+# View agreement in triangulation (pipeline.view_agreement).
+
+
+@dataclass(frozen=True)
+class ViewAgreementConfig:
+    error_multiple: float = 3.0
+    outlier_ratio: float = 1.5
+    max_flagged_gap_s: float = 0.2
+    fix_left_right: bool = True
+    left_right: LeftRightConfig = field(default_factory=LeftRightConfig)
+
+
+# Marker enhancement (pipeline.enhancer).
+
+#: The default enhancer per 2D pose layout, chosen by measurement: the one that wins on real
+#: detectors' keypoints and on `markerflow bench enhancers` together. markerflow-lstm wins the
+#: synthetic benchmark but lost on a real recording's OpenPose keypoints (12.5° from Pose2Sim's
+#: joint angles against v0.3's 8.9°; issue 12), so v0.3 stays the default for every layout
+#: it covers until ours wins there. (Ours wins bench enhancers' placement condition too, so
+#: placement alone does not explain the real-data loss.) COCO-17 has no feet: no enhancer
+#: covers it, and enhancing it fails with a message.
+DEFAULT_ENHANCERS: Final[dict[str, str]] = {
+    "body-25": "opencap-v0.3",
+    "halpe-26": "opencap-v0.3",
+    "coco-wholebody-133": "opencap-v0.3",
+    "body-25b": "opencap-v0.3",
+    "blazepose-33": "opencap-v0.3",  # small toes derived (pipeline.pose.blazepose_decoding)
+}
+
+
+#: The default for markerflow's 20 keypoints whatever layout they came from (every layout in
+#: DEFAULT_ENHANCERS agrees today); runs store the enhancer they used.
+DEFAULT_ENHANCER: Final[str] = DEFAULT_ENHANCERS["body-25"]
+
+
+@dataclass(frozen=True)
+class EnhancerConfig:
+    model: str = DEFAULT_ENHANCER
+    #: Keypoint gaps up to this long are interpolated (PCHIP) before enhancement.
+    max_gap_s: float = 0.2
+    #: Fewer valid frames than this is refused: an LSTM needs context.
+    min_valid_frames: int = 10
+    #: onnxruntime intra-op threads per session; explicit so worker processes don't oversubscribe.
+    intra_op_threads: int = 1
+
+
+# The still window scaling uses (pipeline.opensim.static_window).
+
+
+@dataclass(frozen=True)
+class StaticWindowConfig:
+    """Defaults follow OpenCap: 1 s window, 3 mm start, +1 mm steps, 15 mm at most."""
+
+    window_s: float = 1.0
+    min_window_s: float = 0.5
+    window_step_s: float = 0.1
+    start_threshold_mm: float = 3.0
+    threshold_step_mm: float = 1.0
+    max_threshold_mm: float = 15.0
+    min_marker_fraction: float = 0.8
+    #: A trial shorter than ``min_window_s`` (a 0.2 s static trial) is searched with windows
+    #: of its own length down to this many frames.
+    min_frames: int = 5
+    #: Low-pass applied before measuring motion; ``None`` measures the raw trajectories.
+    smoothing_cutoff_hz: float | None = 1.0
+
+
+# OpenSim scaling and IK (pipeline.opensim.kinematics).
+
+
+@dataclass(frozen=True)
+class ScalingConfig:
+    """Plausibility bounds for the scale factors, and the still-window search."""
+
+    min_factor: float = 0.5
+    max_factor: float = 1.6
+    max_left_right_mismatch: float = 0.20
+    max_height_mismatch: float = 0.20
+    static_window: StaticWindowConfig = field(default_factory=StaticWindowConfig)
+    match_static_pose: bool = True
+    static_pose_ik: bool = True
+    opensim_log_level: str = "info"
+
+
+#: Both Pose2Sim IK setups hold L5_S1_Flex_Ext at 0 with weight 0.1. OpenSim divides the marker
+#: weights by their sum but not coordinate-task weights, so that prior outweighs every marker
+#: ~100x and locks lumbar flexion: 10 deg of true flexion came out as 0.1 deg, 6 mm off the
+#: markers. The torso markers determine it well, so the task is off by default.
+TASK_WEIGHTS = (("L5_S1_Flex_Ext", 0.0),)
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """``accuracy`` 1e-7 converges (the setups' 1e-5 left the demo's arm_rot_r 11.7 deg off,
+    by the frame IK began at). ``task_weights`` overrides the setup's by marker or coordinate
+    name (0: off); frames seeing under ``min_markers_per_frame`` IK markers are skipped.
+    ``trim_model``/``unclamp``: see opensim_setup.trim_for_ik."""
+
+    accuracy: float = 1e-7
+    trim_model: bool = True
+    unclamp: bool = True
+    task_weights: tuple[tuple[str, float], ...] = TASK_WEIGHTS
+    min_markers_per_frame: int = 1
+    opensim_log_level: str = "info"
