@@ -1,10 +1,11 @@
 """One run's whole config, frozen: what ``process.py`` runs, what a Run stores, what it hashes.
 
 Every setting that can change a result sits in a sub-config, most of them the stage's own
-(``FilterConfig``, ``SyncConfig``, ``EnhancerConfig``, ...). :data:`LIMITS` is the one place
-that bounds a field; :meth:`RunConfig.from_dict` is the one validator of a whole document
-(the API's overrides schema is generated from the same fields and limits, the worker reloads
-a stored run with it), and :meth:`RunConfig.to_dict` gives back the document it reads.
+(``FilterConfig``, ``SyncConfig``, ``EnhancerConfig``, ..., in pipeline.stage_configs).
+:data:`LIMITS` is the one place that bounds a field; :meth:`RunConfig.from_dict` is the one
+validator of a whole document (the API's overrides schema is generated from the same fields
+and limits, the worker reloads a stored run with it), and :meth:`RunConfig.to_dict` gives
+back the document it reads.
 ``ik_workers`` is a resource (how many processes), not a setting: it is neither stored nor
 hashed, and results do not depend on it.
 """
