@@ -35,10 +35,15 @@ function summary(batch) {
   return `${parts.join(' · ') || 'no runs'} of ${batch.run_count}`;
 }
 
-function describe(obj) {
+/** "k: v · …" of a filter or of nested run overrides (by key path: "filter.cutoff_hz: 8"). */
+function describe(obj, prefix = '') {
   return Object.entries(obj ?? {})
     .filter(([, v]) => v !== false && v !== null)
-    .map(([k, v]) => `${k}: ${Array.isArray(v) ? v.join(', ') : v}`)
+    .map(([k, v]) =>
+      v && typeof v === 'object' && !Array.isArray(v)
+        ? describe(v, `${prefix}${k}.`)
+        : `${prefix}${k}: ${Array.isArray(v) ? v.join(', ') : v}`,
+    )
     .join(' · ');
 }
 
