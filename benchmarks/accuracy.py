@@ -18,10 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.enhancer import DEFAULT_ENHANCER, EnhancerConfig, enhance
+from pipeline.enhancer import enhance
 from pipeline.metrics import kinematic_error
 from pipeline.opensim.ik import run_ik
 from pipeline.opensim.scaling import scale_model
+from pipeline.stage_configs import DEFAULT_ENHANCER, EnhancerConfig
 from pipeline.synthetic.motions import MOTIONS
 from pipeline.synthetic.seeds import BENCH_SEED
 from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial

@@ -21,10 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config import CameraSelection, RunConfig
+from pipeline.io.atomic import write_json_atomic
 from pipeline.io.mot import read_mot
-from pipeline.process import ProcessConfig, process_session
+from pipeline.process import process_session
 from pipeline.session import Session, load_session
-from pipeline.sync.velocity import SyncConfig
+from pipeline.stage_configs import EnhancerConfig, SyncConfig
 
 #: Pelvis tilt/list, hip flexion/adduction/rotation, knee and ankle angle, both sides.
 DOFS: tuple[str, ...] = (
@@ -69,7 +71,7 @@ def disjoint_splits(cameras: Sequence[str]) -> list[tuple[tuple[str, ...], tuple
     return out
 
 
-def _kinematics_on_clock(out: Path, trial: str, report: dict[str, Any], offsets_all: dict):
+def kinematics_on_clock(out: Path, trial: str, report: dict[str, Any], offsets_all: dict):
     """A run's DOFs ``(T, 12)`` and the frame of each row on the all-camera clock: the row's
     frame in its first camera's recording, shifted by that camera's all-camera offset."""
     mot = read_mot(out / trial / "kinematics.mot")
@@ -142,16 +144,16 @@ def _on_rig_pose(session_dir: Path, session: Session, rig_out: Path, into: Path)
 def run(
     session_dir: Path,
     workdir: Path,
-    config: ProcessConfig | None = None,
+    config: RunConfig | None = None,
     bench: ConsistencyConfig | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Process every subset of ``session_dir`` under ``workdir``; the benchmark's result."""
     bench = bench or ConsistencyConfig()
     session: Session = load_session(session_dir)
-    config = config or ProcessConfig(sync=SyncConfig(method=session.sync or "auto"))
+    config = config or RunConfig(sync=SyncConfig(method=session.sync or "auto"))
     if bench.enhancer:
-        config = replace(config, enhancer=bench.enhancer)
+        config = replace(config, enhancer=EnhancerConfig(model=bench.enhancer))
     cameras = session.camera_names
     dynamic = [t.name for t in session.trials if t.kind == "dynamic"]
     runs: dict[tuple[str, ...], dict[str, dict[str, Any]]] = {}
@@ -159,7 +161,7 @@ def run(
         if progress:
             progress(label(cams))
         out = workdir / label(cams).replace("+", "_")
-        runs[cams] = process_session(session, out, replace(config, cameras=cams))
+        runs[cams] = process_session(session, out, replace(config, selection=CameraSelection(cams)))
         if cams == tuple(cameras):
             session = _on_rig_pose(session_dir, session, out, workdir / "rig-pose-session")
     everything = runs[tuple(cameras)]
@@ -183,7 +185,7 @@ def run(
                 offsets = ref["steps"]["triangulation"]["sync"]
                 offsets_all = {c: v["offset_frames"] for c, v in offsets.items()}
                 out = workdir / label(cams).replace("+", "_")
-                clocks[cams][t] = _kinematics_on_clock(out, t, rep, offsets_all)
+                clocks[cams][t] = kinematics_on_clock(out, t, rep, offsets_all)
     base = clocks[tuple(cameras)]
     for cams, reports in runs.items():
         entry: dict[str, Any] = {"trials": {}}
@@ -239,7 +241,4 @@ def summary(result: dict[str, Any]) -> str:
 
 
 def write_json(result: dict[str, Any], path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(result, indent=2, default=float))
-    tmp.replace(path)
+    write_json_atomic(path, result)

@@ -26,11 +26,12 @@ import numpy as np
 
 from benchmarks.accuracy import AccuracyConfig
 from models.registry import load_registry
-from pipeline.enhancer import EnhancerConfig, enhance, load_enhancer
+from pipeline.enhancer import enhance, load_enhancer
 from pipeline.errors import PipelineError
 from pipeline.metrics import kinematic_error
 from pipeline.opensim.ik import run_ik
 from pipeline.opensim.scaling import scale_model
+from pipeline.stage_configs import EnhancerConfig
 from pipeline.synthetic.motions import MOTIONS
 from pipeline.synthetic.seeds import BENCH_SEED
 from pipeline.synthetic.subjects import Subject

@@ -39,7 +39,7 @@ from pipeline.markers import (
     ROTATIONAL_DOFS,
     TRANSLATIONAL_DOFS,
 )
-from pipeline.opensim.ik import IKConfig, IKResult, run_ik
+from pipeline.opensim.ik import IKResult, run_ik
 from pipeline.opensim.model import (
     GENERIC_HEIGHT_M,
     add_markers,
@@ -49,6 +49,7 @@ from pipeline.opensim.model import (
 )
 from pipeline.opensim.scaling import scale_model
 from pipeline.opensim.setup import markerset_files
+from pipeline.stage_configs import IKConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 SCALE = 1.08

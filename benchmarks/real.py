@@ -30,7 +30,7 @@ import numpy as np
 
 from benchmarks.consistency import (
     ConsistencyConfig,
-    _kinematics_on_clock,
+    kinematics_on_clock,
     label,
     rmse_deg,
 )
@@ -134,7 +134,7 @@ def _against_v03(out: dict[str, Any], rigs: dict[str, tuple[Path, dict]], trial:
     clocks = {}
     for name, (rig, report) in rigs.items():
         if report["status"] == "done":
-            clocks[name] = _kinematics_on_clock(rig.parent / rig.name, trial, report, {})
+            clocks[name] = kinematics_on_clock(rig, trial, report, {})
     for name, entry in out["enhancers"].items():
         vs = rmse_deg(clocks[name], clocks[V03]) if name in clocks and V03 in clocks else None
         entry["real"] = {

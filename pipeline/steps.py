@@ -19,7 +19,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
-    from pipeline.process import ProcessConfig
+    from pipeline.config import RunConfig
     from pipeline.session import Session, TrialSpec
 
 #: What a trial is to the steps: its kind, and "self_scaling" for a dynamic trial in a session
@@ -41,7 +41,7 @@ class StepInputs:
     session: Session
     trial: TrialSpec
     out: Path
-    config: ProcessConfig
+    config: RunConfig
     #: the camera of a per-camera step
     camera: str | None = None
     #: the scaled model for IK (None: this output's ``model/scaled_lstm.osim``)
@@ -118,12 +118,12 @@ def _enhancement(i: StepInputs) -> dict[str, Any]:
 
 
 def _scaling(i: StepInputs) -> dict[str, Any]:
-    return _process().step_scaling(i.session, i.out)
+    return _process().step_scaling(i.session, i.out, i.config)
 
 
 def _ik(i: StepInputs) -> dict[str, Any]:
     return _process().step_ik(
-        i.session, i.trial, i.out, model=i.model, ik_workers=i.config.ik_workers
+        i.session, i.trial, i.out, model=i.model, ik_workers=i.config.ik_workers, config=i.config
     )
 
 

@@ -35,31 +35,10 @@ from pipeline.opensim.setup import (
     read_marker_locations,
     to_model_names,
 )
+from pipeline.stage_configs import IKConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
 log = logging.getLogger(__name__)
-
-
-#: Both Pose2Sim IK setups hold L5_S1_Flex_Ext at 0 with weight 0.1. OpenSim divides the marker
-#: weights by their sum but not coordinate-task weights, so that prior outweighs every marker
-#: ~100x and locks lumbar flexion: 10 deg of true flexion came out as 0.1 deg, 6 mm off the
-#: markers. The torso markers determine it well, so the task is off by default.
-TASK_WEIGHTS = (("L5_S1_Flex_Ext", 0.0),)
-
-
-@dataclass(frozen=True)
-class IKConfig:
-    """``accuracy`` 1e-7 converges (the setups' 1e-5 left the demo's arm_rot_r 11.7 deg off,
-    by the frame IK began at). ``task_weights`` overrides the setup's by marker or coordinate
-    name (0: off); frames seeing under ``min_markers_per_frame`` IK markers are skipped.
-    ``trim_model``/``unclamp``: see pipeline.opensim.model.trim_for_ik."""
-
-    accuracy: float = 1e-7
-    trim_model: bool = True
-    unclamp: bool = True
-    task_weights: tuple[tuple[str, float], ...] = TASK_WEIGHTS
-    min_markers_per_frame: int = 1
-    opensim_log_level: str = "info"
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,26 +43,12 @@ from pipeline.opensim.setup import (
 )
 from pipeline.opensim.static_window import (
     StaticWindow,
-    StaticWindowConfig,
     check_units,
     find_static_window,
 )
+from pipeline.stage_configs import ScalingConfig
 from pipeline.subject_limits import HEIGHT_RANGE_M, MASS_RANGE_KG
 from pipeline.trajectories import MarkerTrajectories
-
-
-@dataclass(frozen=True)
-class ScalingConfig:
-    """Plausibility bounds for the scale factors, and the still-window search."""
-
-    min_factor: float = 0.5
-    max_factor: float = 1.6
-    max_left_right_mismatch: float = 0.20
-    max_height_mismatch: float = 0.20
-    static_window: StaticWindowConfig = field(default_factory=StaticWindowConfig)
-    match_static_pose: bool = True
-    static_pose_ik: bool = True
-    opensim_log_level: str = "info"
 
 
 @dataclass(frozen=True)

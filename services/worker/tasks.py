@@ -14,7 +14,6 @@ also calls (in the worker's main process) when a hard time limit kills a task.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import os
@@ -251,7 +250,7 @@ def _report(ctx: RunContext, run: dict[str, Any], seconds: dict[str, Any]) -> di
             **process.ALGORITHMS,
             "models": run["model_versions"],
         },
-        "config": json.loads(json.dumps(dataclasses.asdict(ctx.config), default=str)),
+        "config": ctx.config.to_dict(),
         "settings": run["settings"],
     }
 

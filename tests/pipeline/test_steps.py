@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 
 from pipeline import process, steps
+from pipeline.config import RunConfig
 from pipeline.steps import STEPS, Step, StepInputs, recorded_steps, role, steps_for
 
 
@@ -89,7 +90,7 @@ def test_an_added_step_runs_in_each_trial(monkeypatch, tmp_path: Path) -> None:
     calls = _Calls()
     _with_extra_step(monkeypatch, calls)
     session = _session(("still", "static"), ("walk", "dynamic"))
-    reports = process.process_session(session, tmp_path, process.ProcessConfig(ik_workers=1))
+    reports = process.process_session(session, tmp_path, RunConfig(ik_workers=1))
     poses = ["pose:cam0", "pose:cam1"]
     assert list(reports["still"]["steps"]) == [
         *poses,
@@ -112,7 +113,7 @@ def test_with_no_static_trial_the_session_step_runs_once(monkeypatch, tmp_path: 
     calls = _Calls()
     _with_extra_step(monkeypatch, calls)
     session = _session(("walk", "dynamic"), ("run", "dynamic"))
-    reports = process.process_session(session, tmp_path, process.ProcessConfig(ik_workers=1))
+    reports = process.process_session(session, tmp_path, RunConfig(ik_workers=1))
     tail = ["triangulation", "enhancement", "check", "scaling", "ik"]
     assert list(reports["run"]["steps"]) == ["pose:cam0", "pose:cam1", *tail]
     order = [(name, trial) for name, trial, _ in calls.log if name != "pose"]

@@ -12,8 +12,9 @@ import pytest
 from pipeline.errors import InverseKinematicsError
 from pipeline.io.mot import read_mot
 from pipeline.markers import KEYPOINTS, ROTATIONAL_DOFS, TRANSLATIONAL_DOFS
-from pipeline.opensim.ik import IKConfig, run_ik
+from pipeline.opensim.ik import run_ik
 from pipeline.opensim.scaling import scale_model
+from pipeline.stage_configs import IKConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 from tests.pipeline.opensim.uniform_subject import (
     GAIT,

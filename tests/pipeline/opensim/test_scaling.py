@@ -10,7 +10,8 @@ import opensim as osim
 import pytest
 
 from pipeline.errors import MarkerSetError, ScalingError, SubjectError
-from pipeline.opensim.scaling import ScalingConfig, ScalingResult, check_scale_factors, scale_model
+from pipeline.opensim.scaling import ScalingResult, check_scale_factors, scale_model
+from pipeline.stage_configs import ScalingConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 from tests.pipeline.opensim.uniform_subject import HEIGHT_M, SCALE, render
 
