@@ -41,13 +41,13 @@ from pipeline.errors import StaticTrialError
 from pipeline.io.trc import read_trc
 from pipeline.opensim.ik_chunks import run_ik_chunked
 from pipeline.opensim.scaling import scale_model
+from pipeline.outputs import trial_dir
+from pipeline.pose.trial_keypoints import step_pose
 from pipeline.process import (
     enhanced_frames_only,
     step_enhancement,
-    step_pose,
     step_scaling,
     step_triangulation,
-    trial_dir,
 )
 from pipeline.session import Session, load_session
 from pipeline.stage_configs import SyncConfig

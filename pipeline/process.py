@@ -3,10 +3,8 @@
 Each step is a function of the session and a trial's output directory: it reads what earlier
 steps wrote there and writes its own files under fixed names, atomically. So steps can run
 in one process (``process_session``) or as separate queued tasks, and a rerun starts from
-the step that failed. Per trial, under ``OUT/<trial>/``: ``pose/<camera>.npz`` (2D keypoints,
-markerflow's 20), ``keypoints.trc``, ``markers.trc``, ``kinematics.mot`` (dynamic trials),
-``report.json``; once per session: ``OUT/model/scaled_lstm.osim``. Which steps a trial runs,
-in which order, is the table in `pipeline.steps`.
+the step that failed. Where the files live is `pipeline.outputs`; which steps a trial runs,
+in which order, is the table in `pipeline.steps`; the pose step is `pipeline.pose.trial_keypoints`.
 """
 
 from __future__ import annotations
@@ -26,17 +24,15 @@ from pipeline.config import RunConfig, select_cameras
 from pipeline.enhancer import enhance
 from pipeline.errors import PipelineError, ScalingError
 from pipeline.filtering import filter_trajectories
-from pipeline.io.atomic import atomic_path, write_json_atomic
+from pipeline.io.atomic import write_json_atomic
 from pipeline.io.trc import read_trc, write_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS
 from pipeline.opensim.ik_chunks import run_ik_chunked
 from pipeline.opensim.scaling import scale_model
 from pipeline.opensim.scaling_source import scaling_sources
+from pipeline.outputs import height_path, model_dir, scaled_model_path, trial_dir
 from pipeline.parallel import process_pool, warm_up
-from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json, write_keypoints_npz
-from pipeline.pose.keypoint_zip import read_openpose_zip
-from pipeline.pose.layouts import get_layout, to_markerflow
-from pipeline.pose.result import PoseResult
+from pipeline.pose.keypoint_files import read_keypoints_npz
 from pipeline.session import Session, TrialSpec
 from pipeline.steps import Plan, Step, StepInputs, plan, role, split_at_session, steps_for
 from pipeline.subject_height import session_height
@@ -44,7 +40,6 @@ from pipeline.subject_selection import apply_selection, select_across_cameras
 from pipeline.sync.calibrated import sync_report, synchronize_calibrated
 from pipeline.sync.velocity import trim_to_common_span
 from pipeline.trajectories import MarkerTrajectories
-from pipeline.video import check_matches_calibration, probe_video, read_frames
 from pipeline.view_agreement import triangulate_trial
 
 #: Versions of the algorithms, stored with every result (bump on any change of output).
@@ -60,90 +55,8 @@ log = logging.getLogger(__name__)
 Progress = Callable[[str, str], None]
 
 
-def trial_dir(out: Path, trial: TrialSpec) -> Path:
-    return out / trial.name
-
-
-def model_dir(out: Path) -> Path:
-    return out / "model"
-
-
 def _cameras(session: Session, config: RunConfig) -> tuple[str, ...]:
     return select_cameras(session.camera_names, config.selection.cameras)
-
-
-def _estimator(config: RunConfig):  # -> PoseEstimator
-    if config.pose.model == "stub":
-        from pipeline.pose.stub import StubDetector
-
-        return StubDetector()
-    from pipeline.pose.cards import get_pose_model
-    from pipeline.pose.topdown import TopDownPoseEstimator
-
-    return TopDownPoseEstimator(
-        get_pose_model(None if config.pose.model == "auto" else config.pose.model)
-    )
-
-
-def step_pose(
-    session: Session, trial: TrialSpec, camera: str, out: Path, config: RunConfig
-) -> dict[str, Any]:
-    """2D keypoints of one camera -> ``pose/<camera>.npz``."""
-    source = trial.sources[camera]
-    cam = next(c for c in session.cameras if c.name == camera)
-    notes: list[str] = []
-    if trial.source_kind == "videos":
-        info = probe_video(source, camera)
-        size_note = check_matches_calibration(info, cam.image_size, camera)
-        if size_note:
-            log.warning(size_note)
-            notes.append(size_note)
-        result = _estimator(config).estimate(read_frames(source))
-        result = PoseResult(result.keypoints, result.layout, result.source, info.fps, result.boxes)
-    elif source.is_dir():
-        result = read_openpose_json(source, trial.layout, trial.fps)
-    elif source.suffix.lower() == ".zip":
-        result = read_openpose_zip(source, trial.layout, trial.fps)
-    else:
-        result = with_trial_fps(read_keypoints_npz(source), trial, camera)
-        _keep_people(source, trial_dir(out, trial) / "pose" / f"{camera}_people.npy")
-    path = trial_dir(out, trial) / "pose" / f"{camera}.npz"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_keypoints_npz(path, result)
-    return {
-        "camera": camera,
-        "frames": int(result.keypoints.shape[0]),
-        "fps": result.fps,
-        "source": result.source,
-        "layout": result.layout.name,
-        "warnings": notes,
-    }
-
-
-def with_trial_fps(result: PoseResult, trial: TrialSpec, camera: str) -> PoseResult:
-    """An NPZ's own frame rate, else the trial's ``fps``; the two must agree when both exist."""
-    if trial.fps is None:
-        return result
-    if result.fps is None:
-        return replace(result, fps=trial.fps)
-    if abs(result.fps - trial.fps) > 0.01 * trial.fps:
-        raise PipelineError(
-            f"trial {trial.name}: {camera}'s keypoints say {result.fps:g} fps but session.json "
-            f"says {trial.fps:g}; remove the trial's fps or fix the file"
-        )
-    return result
-
-
-def _keep_people(source: Path, dest: Path) -> None:
-    """Save a multi-person NPZ's candidates ``(T, P, 20, 3)`` for cross-camera selection."""
-    with np.load(source, allow_pickle=False) as data:
-        raw = np.asarray(data["keypoints"], dtype=float)
-        layout = get_layout(str(data["layout"]))
-    if raw.ndim != 4:
-        dest.unlink(missing_ok=True)
-        return
-    with atomic_path(dest) as tmp:
-        np.save(tmp, to_markerflow(raw, layout))
 
 
 def step_triangulation(
@@ -268,15 +181,6 @@ def enhanced_frames_only(markers: MarkerTrajectories) -> MarkerTrajectories:
     pos = markers.positions.copy()
     pos[bad] = np.nan
     return MarkerTrajectories(markers.names, pos, markers.rate_hz, markers.times)
-
-
-def height_path(out: Path) -> Path:
-    """The subject's estimated height, when the session gives none."""
-    return model_dir(out) / "subject_height.json"
-
-
-def scaled_model_path(out: Path) -> Path:
-    return model_dir(out) / "scaled_lstm.osim"
 
 
 def step_ik(

@@ -18,6 +18,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Literal
 
+from pipeline.outputs import trial_dir
+
 if TYPE_CHECKING:
     from pipeline.config import RunConfig
     from pipeline.session import Session, TrialSpec
@@ -59,7 +61,7 @@ class File:
     shared: bool = False
 
     def path(self, out: Path, trial: TrialSpec, camera: str | None = None) -> Path:
-        base = out if self.shared else _process().trial_dir(out, trial)
+        base = out if self.shared else trial_dir(out, trial)
         return base / self.name.format(camera=camera)
 
 
@@ -106,7 +108,9 @@ def _process() -> ModuleType:
 
 def _pose(i: StepInputs) -> dict[str, Any]:
     assert i.camera is not None
-    return _process().step_pose(i.session, i.trial, i.camera, i.out, i.config)
+    from pipeline.pose.trial_keypoints import step_pose
+
+    return step_pose(i.session, i.trial, i.camera, i.out, i.config)
 
 
 def _triangulation(i: StepInputs) -> dict[str, Any]:

@@ -18,7 +18,7 @@ def _sample_keypoints(into: Path) -> tuple[Path, Path] | None:
     or None when the sample is not installed (`markerflow models fetch` installs it)."""
     from models.registry import load_registry
     from pipeline.config import RunConfig
-    from pipeline.process import step_pose
+    from pipeline.pose.trial_keypoints import step_pose
     from pipeline.session import load_session
     from services.cli.sample_cmd import DEMO_ENTRY, build_pose2sim_demo
 

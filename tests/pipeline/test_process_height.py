@@ -9,7 +9,8 @@ import pytest
 from pipeline.camera import Camera
 from pipeline.config import RunConfig
 from pipeline.io.trc import write_trc
-from pipeline.process import height_path, step_enhancement
+from pipeline.outputs import height_path
+from pipeline.process import step_enhancement
 from pipeline.session import Session, SubjectInfo, TrialSpec
 from pipeline.synthetic.trials import synthesize_trial
 

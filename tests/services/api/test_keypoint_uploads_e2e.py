@@ -16,9 +16,11 @@ from pipeline import process
 from pipeline.camera import cameras_to_dict
 from pipeline.io.trc import read_trc
 from pipeline.markers import KEYPOINTS
+from pipeline.outputs import trial_dir
 from pipeline.pose.keypoint_files import write_keypoints_npz
 from pipeline.pose.layouts import HALPE_26
 from pipeline.pose.result import PoseResult
+from pipeline.pose.trial_keypoints import step_pose
 from pipeline.synthetic.trials import synthesize_trial
 from pipeline.synthetic.views import fixed_pair, keypoints_2d
 from services.db.engine import session_scope
@@ -82,12 +84,12 @@ def test_npz_and_json_zip_uploads_are_processed(
     with session_scope(database_url) as db:
         ctx = load_run_context(db, store, run["id"])
     assert {c: p.suffix for c, p in ctx.trial.sources.items()} == {"cam0": ".npz", "cam1": ".zip"}
-    poses = [process.step_pose(ctx.session, ctx.trial, c, ctx.out, ctx.config) for c in ctx.cameras]
+    poses = [step_pose(ctx.session, ctx.trial, c, ctx.out, ctx.config) for c in ctx.cameras]
     assert [(p["layout"], p["frames"]) for p in poses] == [("body-25", n), ("halpe-26", n)]
     # The zip carries no frame rate: the triangulation takes the NPZ's (the first camera's).
     tri = process.step_triangulation(ctx.session, ctx.trial, ctx.out, ctx.config)
     assert tri["fps"] == 60.0 and tri["reprojection_px"]["mean"] < 1.0
-    got = read_trc(process.trial_dir(ctx.out, ctx.trial) / "keypoints.trc")
+    got = read_trc(trial_dir(ctx.out, ctx.trial) / "keypoints.trc")
     lag = tri["first_frame"]["cam0"]
     knee = KEYPOINTS.index("RKnee")
     want = truth.keypoints_clean.positions[lag : lag + got.n_frames, knee]
