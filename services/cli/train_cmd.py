@@ -222,9 +222,20 @@ def bench_enhancers(
         str,
         typer.Option(help="Placement conditions, comma-separated ('' for none)."),
     ] = "v03_fitted,blazepose,shifted",
+    real: Annotated[
+        bool,
+        typer.Option(
+            help="Also run every registered enhancer on the real sample (`bench real`) and add "
+            "enhancers.NAME.real (skipped, with a note, when the sample is not installed)."
+        ),
+    ] = True,
+    workdir: Annotated[
+        Path, typer.Option(help="Where --real keeps the sample and its runs.")
+    ] = Path("bench-output/real"),
 ) -> None:
     """Test-set RMSE and kinematic accuracy of every registered enhancer, side by side, on
-    our keypoint placement and on placements no enhancer was trained on."""
+    our keypoint placement, on placements no enhancer was trained on and, with --real, on the
+    real sample's camera pairs (no ground truth there: agreement, not accuracy)."""
     from benchmarks.enhancers import (
         PLACEMENTS,
         EnhancersBenchConfig,
@@ -251,7 +262,43 @@ def bench_enhancers(
     with step_progress() as bar:
         task = bar.add_task("enhancers", total=None)
         result = run(cfg, progress=lambda m: bar.update(task, description=f"enhancers: {m}"))
+    if real:
+        _add_real(result, workdir)
     console.print(markdown_table(result), markup=False, highlight=False, soft_wrap=True)
+    if "real_sample" in result:
+        console.print(real_summary(result["real_sample"]), markup=False, soft_wrap=True)
     if json_path:
         write_json(result, json_path)
         console.print(f"wrote {json_path}")
+
+
+def real_summary(real: dict) -> str:
+    from benchmarks.real import summary
+
+    return summary(real)
+
+
+def _add_real(result: dict, workdir: Path) -> None:
+    """``enhancers.NAME.real`` from `bench real` on the real sample, for the registered ones
+    (an unregistered candidate cannot run through `process`)."""
+    from benchmarks.real import run as run_real
+    from models.registry import RegistryError, load_registry
+    from pipeline.errors import ModelAssetError
+    from pipeline.pose.cards import get_pose_model
+    from services.cli.bench_real_cmd import enhancers_for, sample_session
+
+    try:
+        session = sample_session(workdir)
+        layout = get_pose_model(None).layout
+    except (ModelAssetError, RegistryError) as exc:
+        result["real_skipped"] = str(exc)
+        console.print(f"real sample skipped: {exc}")
+        return
+    registered = {e.name for e in load_registry().of_kind("enhancer")}
+    names = [n for n in enhancers_for(layout, "") if n in registered]
+    names = [n for n in names if n in result["enhancers"]]
+    with console.status("enhancers on the real sample") as status:
+        real = run_real(session, workdir / "runs", names, progress=lambda m: status.update(m))
+    result["real_sample"] = real
+    for name, entry in real["enhancers"].items():
+        result["enhancers"][name]["real"] = entry["real"]
