@@ -27,7 +27,7 @@ def _parse_time(text: str) -> float:
 
 def _post_process(client: httpx.Client, trial_id: int) -> tuple[int, float]:
     t0 = time.time()
-    r = client.post(f"{API}/trials/{trial_id}/process", json={"pose": "stub"})
+    r = client.post(f"{API}/trials/{trial_id}/process", json={"pose": {"model": "stub"}})
     if r.status_code != 202:
         raise RuntimeError(f"process trial {trial_id}: {r.status_code} {r.text[:500]}")
     return r.json()["id"], t0

@@ -69,7 +69,7 @@ def test_real_demo_trial_page(page: Any, stack: Stack, tmp_path: Path, artifacts
     root = _demo(tmp_path)
     session_id, trial_id = _upload(stack, root)
     with stack.api() as api:
-        queued = api.post(f"/sessions/{session_id}/process", json={"pose": "auto"})
+        queued = api.post(f"/sessions/{session_id}/process", json={"pose": {"model": "auto"}})
         assert queued.status_code == 202, queued.text
         run_id = queued.json()["data"][0]["id"]
     run = wait_run_status(stack, run_id, {"done", "failed"})
