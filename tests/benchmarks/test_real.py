@@ -1,15 +1,41 @@
 """`bench real`'s assembly, on a small synthetic session (the real sample runs in CI through
 tests/e2e/test_real_demo.py; the benchmark itself takes minutes)."""
 
+import json
+from pathlib import Path
+
 import pytest
 
 from benchmarks.real import V03, run, summary
-from benchmarks.speed import synthetic_session
+from pipeline.camera import cameras_to_dict
+from pipeline.synthetic.trials import synthesize_trial
+from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
+
+
+def _walk_session(out: Path) -> Path:
+    """One 2 s walk seen by two cameras and no static trial, as the real sample has none."""
+    cams = fixed_pair()
+    trial = synthesize_trial("walk", 3, rate_hz=60.0, duration_s=2.0)
+    kp = {}
+    for cam in cams:
+        path = out / f"{cam.name}.npz"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_keypoint_upload(trial.keypoints_clean, cam, path, "synthetic")
+        kp[cam.name] = path.name
+    doc = {
+        "format": "markerflow-session",
+        "version": 1,
+        "subject": {"height_m": trial.subject.height_m, "mass_kg": trial.subject.mass_kg},
+        "calibration": cameras_to_dict(cams),
+        "trials": [{"name": "walk", "kind": "dynamic", "keypoints": kp}],
+    }
+    (out / "session.json").write_text(json.dumps(doc))
+    return out
 
 
 @pytest.mark.slow
 def test_every_enhancer_reports_pairs_pose_and_its_distance_to_v03(tmp_path) -> None:
-    session = synthetic_session(tmp_path / "session")
+    session = _walk_session(tmp_path / "session")
     result = run(session, tmp_path / "runs", [V03, "markerflow-lstm"])
     assert result["default_enhancer"] == V03
     assert set(result["enhancers"]) == {V03, "markerflow-lstm"}
@@ -22,5 +48,5 @@ def test_every_enhancer_reports_pairs_pose_and_its_distance_to_v03(tmp_path) -> 
     # v0.3 against itself is 0; another enhancer's kinematics differ from it, but not wildly.
     assert v03["real"]["vs_v03_deg"] == 0.0
     assert 0.0 < ours["real"]["vs_v03_deg"] < 15.0
-    assert {"triangulation", "enhancement", "ik"} <= set(result["seconds"])
+    assert {"triangulation", "enhancement", "scaling", "ik"} <= set(result["seconds"])
     assert "| pairs, mean |" in summary(result)
