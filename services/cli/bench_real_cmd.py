@@ -8,28 +8,9 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from pipeline.errors import ModelAssetError
 from services.cli.errors import friendly
 
 console = Console()
-
-
-def sample_session(into: Path) -> Path:
-    """The real sample as a markerflow session under ``into`` (built once)."""
-    from models.registry import load_registry
-    from services.cli.sample_cmd import DEMO_ENTRY, build_pose2sim_demo
-
-    entry = load_registry().get(DEMO_ENTRY)
-    problems = entry.verify()
-    if problems:
-        raise ModelAssetError(
-            f"the real sample is not installed ({'; '.join(problems)}); run "
-            "`markerflow models fetch` (it installs it from the pinned pose2sim wheel)"
-        )
-    root = into / "sample"
-    if not (root / "session.json").is_file():
-        build_pose2sim_demo(entry, root)
-    return root
 
 
 def enhancers_for(layout: str, wanted: str) -> list[str]:
@@ -63,6 +44,7 @@ def real(
     pairs against the whole rig, per step seconds, per enhancer."""
     from benchmarks.real import run, summary, write_json
     from pipeline.pose.cards import get_pose_model
+    from services.cli.sample_cmd import sample_session
 
     session = sample_session(workdir)
     names = enhancers_for(get_pose_model(None).layout, enhancers)

@@ -16,18 +16,16 @@ console = Console()
 def _sample_keypoints(into: Path) -> tuple[Path, Path] | None:
     """The real sample's 2D keypoints (the registered pose model, once) and its calibration,
     or None when the sample is not installed (`markerflow models fetch` installs it)."""
-    from models.registry import load_registry
     from pipeline.config import RunConfig
+    from pipeline.errors import ModelAssetError
     from pipeline.pose.trial_keypoints import step_pose
     from pipeline.session import load_session
-    from services.cli.sample_cmd import DEMO_ENTRY, build_pose2sim_demo
+    from services.cli.sample_cmd import sample_session
 
-    entry = load_registry().get(DEMO_ENTRY)
-    if entry.verify():
+    try:
+        root = sample_session(into)
+    except ModelAssetError:
         return None
-    root = into / "sample"
-    if not (root / "session.json").is_file():
-        build_pose2sim_demo(entry, root)
     session = load_session(root)
     trial = session.trials[0]
     out = into / "sample-pose"

@@ -285,7 +285,8 @@ def _add_real(result: dict, workdir: Path) -> None:
     from models.registry import RegistryError, load_registry
     from pipeline.errors import ModelAssetError
     from pipeline.pose.cards import get_pose_model
-    from services.cli.bench_real_cmd import enhancers_for, sample_session
+    from services.cli.bench_real_cmd import enhancers_for
+    from services.cli.sample_cmd import sample_session
 
     try:
         session = sample_session(workdir)
