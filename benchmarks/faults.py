@@ -156,16 +156,23 @@ def baseline(stack: ServeStack, session: Path) -> dict[str, Any]:
         return _finish(api, stack, run_id, trial_id, t0)
 
 
-def _slow_multipart(path: Path, chunk: int = 16 * 1024, pause_s: float = 0.05) -> Iterator[bytes]:
+def _held_multipart(
+    path: Path, halfway: threading.Event, resume: threading.Event, chunk: int = 16 * 1024
+) -> Iterator[bytes]:
+    """The multipart body of `path`, which stops after half its bytes (setting `halfway`)
+    until `resume` is set, so the kill lands mid-upload however fast the machine is."""
     boundary = "faultsboundary"
     yield (
         f'--{boundary}\r\nContent-Disposition: form-data; name="file"; filename="v.mp4"\r\n'
         "Content-Type: application/octet-stream\r\n\r\n"
     ).encode()
     data = path.read_bytes()
-    for i in range(0, len(data), chunk):
+    half = len(data) // 2
+    yield data[:half]
+    halfway.set()
+    resume.wait(timeout=60)
+    for i in range(half, len(data), chunk):
         yield data[i : i + chunk]
-        time.sleep(pause_s)
     yield f"\r\n--{boundary}--\r\n".encode()
 
 
@@ -178,10 +185,11 @@ def api_kill_mid_upload(stack: ServeStack, session: Path) -> dict[str, Any]:
         "Content-Type": "multipart/form-data; boundary=faultsboundary",
     }
     outcome: dict[str, Any] = {}
+    halfway, killed = threading.Event(), threading.Event()
 
     def send() -> None:
         try:
-            body = _slow_multipart(_video(session, "cam0"))
+            body = _held_multipart(_video(session, "cam0"), halfway, killed)
             outcome["status"] = httpx.put(
                 url, content=body, headers=headers, timeout=60
             ).status_code
@@ -190,8 +198,11 @@ def api_kill_mid_upload(stack: ServeStack, session: Path) -> dict[str, Any]:
 
     sender = threading.Thread(target=send)
     sender.start()
-    time.sleep(1.0)
+    if not halfway.wait(timeout=30):
+        raise RuntimeError("the upload never reached its halfway point")
+    time.sleep(0.3)  # let serve write the first half to its .part file
     stack.kill_serve()
+    killed.set()
     t0 = time.monotonic()
     sender.join(timeout=30)
     stack.start()
