@@ -25,8 +25,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from pipeline.io.mot import read_mot
 from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json
-from pipeline.session import Session
+from pipeline.session import Session, SubjectInfo
 
 #: Ours (Y up) -> Pose2Sim's (Z up): (x, y, z) -> (z, x, y).
 _A = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -46,23 +47,26 @@ print("SECONDS " + json.dumps(out))
 """
 
 
-def _config_text(python: Path, height_m: float, fps: float) -> str:
+def _config_text(python: Path, subject: SubjectInfo, fps: float) -> str:
     code = (
         "import importlib.resources as r, Pose2Sim; "
         "print((r.files('Pose2Sim') / 'Demo_SinglePerson' / 'Config.toml').read_text())"
     )
     text = subprocess.run([str(python), "-c", code], check=True, capture_output=True, text=True)
-    return _edit_config(text.stdout, height_m, fps)
+    return _edit_config(text.stdout, subject, fps)
 
 
-def _edit_config(text: str, height_m: float, fps: float) -> str:
+def _edit_config(text: str, subject: SubjectInfo, fps: float) -> str:
     def setting(key: str, value: str) -> None:
         nonlocal text
         text, n = re.subn(rf"(?m)^(\s*{key}\s*=\s*)[^#\n]*", rf"\g<1>{value} ", text, count=1)
         if n == 0:
             raise ValueError(f"Pose2Sim's Config.toml has no {key!r}")
 
-    setting("participant_height", f"{height_m:.3f}")
+    # An unknown height stays 'auto': Pose2Sim then estimates it from the keypoints, as we do.
+    height = "'auto'" if subject.height_m is None else f"{subject.height_m:.3f}"
+    setting("participant_height", height)
+    setting("participant_mass", f"{subject.mass_kg:.3f}")  # an input of its marker augmenter
     setting("frame_rate", f"{fps:g}")
     setting("frame_range", "'all'")
     setting("pose_model", "'BODY_25'")
@@ -126,7 +130,7 @@ def prepare_project(session: Session, root: Path, python: Path) -> Path:
             person = {"person_id": [-1], "pose_keypoints_2d": frame.ravel().tolist()}
             doc = {"version": 1.3, "people": [person] if frame[:, 2].any() else []}
             (folder / f"{cam.name}_{i:012d}_keypoints.json").write_text(json.dumps(doc))
-    (root / "Config.toml").write_text(_config_text(python, session.subject.height_m, fps))
+    (root / "Config.toml").write_text(_config_text(python, session.subject, fps))
     return root
 
 
@@ -150,3 +154,20 @@ def run_pose2sim(python: Path, project: Path, timeout_s: float = 1800.0) -> dict
         raise RuntimeError(f"Pose2Sim failed (exit {proc.returncode}):\n{tail}")
     seconds = json.loads(marks[-1].removeprefix("SECONDS "))
     return {**seconds, "total": sum(seconds.values())}
+
+
+def kinematics_mot(project: Path) -> Path:
+    """The joint angles Pose2Sim wrote: IK on its augmented (``_LSTM``) markers."""
+    mots = sorted((project / "kinematics").glob("*_LSTM.mot"))
+    if len(mots) != 1:
+        found = sorted(p.name for p in (project / "kinematics").glob("*.mot"))
+        raise RuntimeError(f"expected one *_LSTM.mot in {project / 'kinematics'}, found {found}")
+    return mots[0]
+
+
+def kinematics_on_frames(project: Path, fps: float, dofs: tuple[str, ...]):
+    """Pose2Sim's DOFs ``(T, len(dofs))`` and each row's frame: its TRC's time is the frame's
+    index in the JSON folders (from 0) over the frame rate, so ``round(t * fps)``."""
+    mot = read_mot(kinematics_mot(project))
+    frames = np.round(mot.times * fps).astype(int)
+    return frames, np.stack([mot.column(d) for d in dofs], axis=1)

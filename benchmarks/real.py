@@ -16,7 +16,11 @@ Reported, with no ground truth (there is none for a real recording):
 * ``seconds``: per step of the whole-rig run;
 * ``enhancers.{NAME}``: the same pairs/disjoint/seconds per enhancer, and ``real`` (issue
   "enhancer"): ``pairs_mean_rmse_deg`` and ``vs_v03_deg`` (the whole-rig kinematics against
-  v0.3's). The top-level ``pairs``/``disjoint``/``seconds`` are the default enhancer's.
+  v0.3's), and ``vs_pose2sim_deg``: against Pose2Sim 0.10.49's own run (its triangulation,
+  filtering, v0.3 augmentation, scaling and IK) on the same 2D keypoints, where a venv with
+  Pose2Sim is given (``pose2sim_python``); ``pose2sim`` then holds its seconds and per-DOF
+  RMSE, else why it was not run. The top-level ``pairs``/``disjoint``/``seconds`` are the
+  default enhancer's.
 """
 
 from __future__ import annotations
@@ -29,12 +33,14 @@ from typing import Any
 import numpy as np
 
 from benchmarks.consistency import (
+    DOFS,
     ConsistencyConfig,
     kinematics_on_clock,
     label,
     rmse_deg,
 )
 from benchmarks.consistency import run as run_consistency
+from benchmarks.pose2sim_run import kinematics_on_frames, prepare_project, run_pose2sim
 from pipeline.io.atomic import write_json_atomic
 from pipeline.pose.keypoint_files import read_keypoints_npz
 from pipeline.session import load_session
@@ -87,8 +93,10 @@ def run(
     workdir: Path,
     enhancers: Sequence[str],
     progress: Callable[[str], None] | None = None,
+    pose2sim_python: Path | None = None,
 ) -> dict[str, Any]:
-    """Every enhancer in ``enhancers`` (the first is the default, whose numbers are on top)."""
+    """Every enhancer in ``enhancers`` (the first is the default, whose numbers are on top);
+    with ``pose2sim_python``, Pose2Sim too, on the whole rig's 2D keypoints."""
     session = load_session(session_dir)
     cameras = session.camera_names
     trial = next(t.name for t in session.trials if t.kind == "dynamic")
@@ -124,13 +132,19 @@ def run(
     default = out["enhancers"][enhancers[0]]
     out.update(pairs=default["pairs"], disjoint=default["disjoint"], seconds=default["seconds"])
     _against_v03(out, rigs, trial)
+    if pose2sim_python is None:
+        out["pose2sim"] = {"skipped": "not run: give --pose2sim-python VENV/bin/python"}
+    elif source == Path(session_dir):
+        out["pose2sim"] = {"skipped": "the whole rig's run left no 2D keypoints to give it"}
+    else:
+        if progress is not None:
+            progress("Pose2Sim on the same 2D keypoints")
+        _against_pose2sim(out, rigs, trial, source, workdir / "pose2sim", pose2sim_python)
     return out
 
 
 def _against_v03(out: dict[str, Any], rigs: dict[str, tuple[Path, dict]], trial: str) -> None:
     """Each enhancer's whole-rig kinematics against v0.3's (same keypoints, same clock)."""
-    if V03 not in rigs:
-        return
     clocks = {}
     for name, (rig, report) in rigs.items():
         if report["status"] == "done":
@@ -140,7 +154,34 @@ def _against_v03(out: dict[str, Any], rigs: dict[str, tuple[Path, dict]], trial:
         entry["real"] = {
             "pairs_mean_rmse_deg": entry["pairs_mean_rmse_deg"],
             "vs_v03_deg": None if vs is None else vs["mean"],
+            "vs_pose2sim_deg": None,  # set by _against_pose2sim where Pose2Sim runs
         }
+
+
+def _against_pose2sim(
+    out: dict[str, Any],
+    rigs: dict[str, tuple[Path, dict]],
+    trial: str,
+    pose_session: Path,
+    project_dir: Path,
+    python: Path,
+) -> None:
+    """Each enhancer's whole-rig kinematics against Pose2Sim's, frame by frame (the cameras
+    are hardware-synced, so a frame is the same instant in every camera and in Pose2Sim)."""
+    project = prepare_project(load_session(pose_session), project_dir, python)
+    seconds = run_pose2sim(python, project)
+    per_dof: dict[str, Any] = {}
+    for name, (rig, report) in rigs.items():
+        entry = out["enhancers"][name].setdefault("real", {})
+        if report["status"] != "done":
+            entry["vs_pose2sim_deg"] = None
+            continue
+        fps = float(report["steps"]["triangulation"]["fps"])
+        theirs = kinematics_on_frames(project, fps, DOFS)
+        vs = rmse_deg(kinematics_on_clock(rig, trial, report, {}), theirs)
+        entry["vs_pose2sim_deg"] = vs["mean"]
+        per_dof[name] = {"frames": vs["frames"], "per_dof": vs["per_dof"]}
+    out["pose2sim"] = {"version": "0.10.49", "seconds": seconds, "vs_enhancers": per_dof}
 
 
 def summary(result: dict[str, Any]) -> str:
@@ -165,6 +206,10 @@ def summary(result: dict[str, Any]) -> str:
     lines.append("| pairs, mean | " + " | ".join(means) + " |")
     vs = [_fmt(result["enhancers"][n].get("real", {}).get("vs_v03_deg")) for n in names]
     lines.append("| whole rig vs v0.3 | " + " | ".join(vs) + " |")
+    p2s = [_fmt(result["enhancers"][n].get("real", {}).get("vs_pose2sim_deg")) for n in names]
+    lines.append("| whole rig vs Pose2Sim | " + " | ".join(p2s) + " |")
+    if "skipped" in result.get("pose2sim", {}):
+        lines += ["", f"Pose2Sim: {result['pose2sim']['skipped']}"]
     return "\n".join(lines)
 
 

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from services.cli.bench_options import Pose2SimPython
 from services.cli.errors import friendly
 
 console = Console()
@@ -38,6 +39,7 @@ def real(
         str,
         typer.Option(help="Comma-separated enhancers (default: the layout's default, then all)."),
     ] = "",
+    pose2sim_python: Pose2SimPython = None,
 ) -> None:
     """The real Pose2Sim sample (`markerflow sample pose2sim-demo`) from its videos through the
     registered pose model: pose per camera, reprojection, every camera pair and the disjoint
@@ -49,7 +51,13 @@ def real(
     session = sample_session(workdir)
     names = enhancers_for(get_pose_model(None).layout, enhancers)
     with console.status("bench real") as status:
-        result = run(session, workdir / "runs", names, progress=lambda s: status.update(s))
+        result = run(
+            session,
+            workdir / "runs",
+            names,
+            progress=lambda s: status.update(s),
+            pose2sim_python=pose2sim_python,
+        )
     console.print(summary(result), markup=False, highlight=False, soft_wrap=True)
     if json_path:
         write_json(result, json_path)

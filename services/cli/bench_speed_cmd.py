@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from services.cli.bench_options import Pose2SimPython
 from services.cli.errors import friendly
 
 console = Console()
@@ -52,9 +53,7 @@ def speed(
     calibration: Annotated[
         Path | None, typer.Option(help="Their calibration JSON (default: the sample's).")
     ] = None,
-    pose2sim_python: Annotated[
-        Path | None, typer.Option(help="Python of a venv with pose2sim==0.10.49, to compare.")
-    ] = None,
+    pose2sim_python: Pose2SimPython = None,
     repeats: Annotated[int, typer.Option(min=1, help="Interleaved repeats (medians).")] = 2,
     ik_workers: Annotated[int, typer.Option(min=1, help="IK processes of the N-core run.")] = 2,
     workdir: Annotated[Path | None, typer.Option(help="Keep the session and outputs.")] = None,

@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from services.cli.bench_options import Pose2SimPython
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
 
@@ -232,6 +233,7 @@ def bench_enhancers(
     workdir: Annotated[
         Path, typer.Option(help="Where --real keeps the sample and its runs.")
     ] = Path("bench-output/real"),
+    pose2sim_python: Pose2SimPython = None,
 ) -> None:
     """Test-set RMSE and kinematic accuracy of every registered enhancer, side by side, on
     our keypoint placement, on placements no enhancer was trained on and, with --real, on the
@@ -263,7 +265,7 @@ def bench_enhancers(
         task = bar.add_task("enhancers", total=None)
         result = run(cfg, progress=lambda m: bar.update(task, description=f"enhancers: {m}"))
     if real:
-        _add_real(result, workdir)
+        _add_real(result, workdir, pose2sim_python)
     console.print(markdown_table(result), markup=False, highlight=False, soft_wrap=True)
     if "real_sample" in result:
         console.print(real_summary(result["real_sample"]), markup=False, soft_wrap=True)
@@ -278,7 +280,7 @@ def real_summary(real: dict) -> str:
     return summary(real)
 
 
-def _add_real(result: dict, workdir: Path) -> None:
+def _add_real(result: dict, workdir: Path, pose2sim_python: Path | None) -> None:
     """``enhancers.NAME.real`` from `bench real` on the real sample, for the registered ones
     (an unregistered candidate cannot run through `process`)."""
     from benchmarks.real import run as run_real
@@ -299,7 +301,13 @@ def _add_real(result: dict, workdir: Path) -> None:
     names = [n for n in enhancers_for(layout, "") if n in registered]
     names = [n for n in names if n in result["enhancers"]]
     with console.status("enhancers on the real sample") as status:
-        real = run_real(session, workdir / "runs", names, progress=lambda m: status.update(m))
+        real = run_real(
+            session,
+            workdir / "runs",
+            names,
+            progress=lambda m: status.update(m),
+            pose2sim_python=pose2sim_python,
+        )
     result["real_sample"] = real
     for name, entry in real["enhancers"].items():
         result["enhancers"][name]["real"] = entry["real"]

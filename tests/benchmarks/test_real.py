@@ -48,5 +48,7 @@ def test_every_enhancer_reports_pairs_pose_and_its_distance_to_v03(tmp_path) -> 
     # v0.3 against itself is 0; another enhancer's kinematics differ from it, but not wildly.
     assert v03["real"]["vs_v03_deg"] == 0.0
     assert 0.0 < ours["real"]["vs_v03_deg"] < 15.0
+    # No Pose2Sim venv given: the field is there, empty, and the result says how to fill it.
+    assert ours["real"]["vs_pose2sim_deg"] is None and "skipped" in result["pose2sim"]
     assert {"triangulation", "enhancement", "scaling", "ik"} <= set(result["seconds"])
     assert "| pairs, mean |" in summary(result)

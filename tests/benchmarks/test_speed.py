@@ -10,14 +10,17 @@ import numpy as np
 import pytest
 
 import benchmarks.pose2sim_run as p2s
+from benchmarks.consistency import DOFS
 from benchmarks.pose2sim_run import _A, _calib_toml, _edit_config, prepare_project
 from benchmarks.speed import synthetic_session
+from pipeline.io.mot import read_mot
 from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json
-from pipeline.session import load_session
+from pipeline.session import SubjectInfo, load_session
 
 CONFIG = """[project]
 multi_person = false
 participant_height = 'auto' # 'auto', float
+participant_mass = 70.0 # kg
 frame_rate = 'auto' # fps
 frame_range = 'auto' # 'auto', 'all'
 [pose]
@@ -54,7 +57,7 @@ def test_pose2sim_reads_the_same_keypoints_as_openpose_json(
     session = load_session(synthetic_session(tmp_path / "s"))
     root = tmp_path / "p2s"
     # No Pose2Sim venv here: its demo Config.toml is stood in for by the lines it edits.
-    monkeypatch.setattr(p2s, "_config_text", lambda _py, h, fps: _edit_config(CONFIG, h, fps))
+    monkeypatch.setattr(p2s, "_config_text", lambda _py, s, fps: _edit_config(CONFIG, s, fps))
     prepare_project(session, root, Path("/no/pose2sim/python"))
     walk = next(t for t in session.trials if t.kind == "dynamic")
     for cam in session.cameras:
@@ -65,7 +68,30 @@ def test_pose2sim_reads_the_same_keypoints_as_openpose_json(
         np.testing.assert_allclose(theirs[seen][:, :2], ours[seen][:, :2], atol=1e-6)
     config = tomllib.loads((root / "Config.toml").read_text())
     assert config["project"]["participant_height"] == round(session.subject.height_m, 3)
+    assert config["project"]["participant_mass"] == round(session.subject.mass_kg, 3)
     assert config["project"]["frame_rate"] == 60
     assert config["project"]["frame_range"] == "all"
     assert config["pose"]["pose_model"] == "BODY_25"
     assert config["filtering"]["display_figures"] is False
+
+
+def test_pose2sim_kinematics_are_read_on_its_frames(tmp_path: Path) -> None:
+    # The first rows of what Pose2Sim 0.10.49 wrote on the real sample's BlazePose keypoints.
+    written = Path(__file__).parent / "data" / "pose2sim_0-99_filt_butterworth_LSTM.mot"
+    (tmp_path / "kinematics").mkdir()
+    (tmp_path / "kinematics" / written.name).write_bytes(written.read_bytes())
+    frames, values = p2s.kinematics_on_frames(tmp_path, 60.0, DOFS)
+    np.testing.assert_array_equal(frames, [0, 1, 2, 3])
+    assert values.shape == (4, len(DOFS))
+    mot = read_mot(written)
+    np.testing.assert_allclose(values[:, DOFS.index("knee_angle_r")], mot.column("knee_angle_r"))
+    (tmp_path / "kinematics" / "other_LSTM.mot").write_bytes(written.read_bytes())
+    with pytest.raises(RuntimeError, match="expected one"):
+        p2s.kinematics_on_frames(tmp_path, 60.0, DOFS)
+
+
+def test_an_unknown_height_stays_auto_for_pose2sim() -> None:
+    text = _edit_config(CONFIG, SubjectInfo(height_m=None, mass_kg=63.5, sex=None), 60.0)
+    project = tomllib.loads(text)["project"]
+    assert project["participant_height"] == "auto"
+    assert project["participant_mass"] == 63.5
