@@ -189,12 +189,14 @@ TASK_WEIGHTS = (("L5_S1_Flex_Ext", 0.0),)
 
 @dataclass(frozen=True)
 class IKConfig:
-    """``accuracy`` 1e-7 converges (the setups' 1e-5 left the demo's arm_rot_r 11.7 deg off,
-    by the frame IK began at). ``task_weights`` overrides the setup's by marker or coordinate
-    name (0: off); frames seeing under ``min_markers_per_frame`` IK markers are skipped.
-    ``trim_model``/``unclamp``: see opensim_setup.trim_for_ik."""
+    """``accuracy`` 1e-8 converges (the setups' 1e-5 left the demo's arm_rot_r 11.7 deg off, by the
+    frame IK began at; 1e-7 still left the arms' flat directions 0.03-0.07 deg off, enough
+    to make a chunked solve differ from a serial one, for 4% less time). ``task_weights``
+    overrides the setup's by marker or coordinate name (0: off); frames seeing under
+    ``min_markers_per_frame`` IK markers are skipped. ``trim_model``/``unclamp``: see
+    opensim_setup.trim_for_ik."""
 
-    accuracy: float = 1e-7
+    accuracy: float = 1e-8
     trim_model: bool = True
     unclamp: bool = True
     task_weights: tuple[tuple[str, float], ...] = TASK_WEIGHTS

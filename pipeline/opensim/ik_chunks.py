@@ -9,10 +9,10 @@ frames (``stitch_max_deg``) and dropped. Chunks are sized so that every process 
 the same number of frames.
 
 How close the stitched result is to a serial solve depends on the solver converging: at the
-default accuracy (1e-7, pipeline.opensim.ik.IKConfig) they agree to ~0.004 deg on
-the Pose2Sim demo; at the setups' 1e-5 the solver stops early in the arms' flat directions, so a
-serial solve started one frame later wanders by degrees there (11.6 deg on the demo), as a chunk
-does.
+default accuracy (1e-8, pipeline.stage_configs.IKConfig) every DOF agrees to ~0.001 deg (at 1e-7
+the arms' flat directions still differed by up to 0.07 deg on a synthetic walk); at the setups'
+1e-5 the solver stops early in the arms' flat directions, so a serial solve started one frame
+later wanders by degrees there (11.6 deg on the demo), as a chunk does.
 
 Files written to ``out_dir``, as :func:`pipeline.opensim.ik.run_ik` writes them:
 ``<name>.trc``, ``<name>.mot``, ``<name>_marker_errors.sto``, ``<name>_ik_setup.xml`` (chunk 0's)

@@ -79,10 +79,9 @@ def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
     pos[70:75, :10] = np.nan  # a gap across the chunk boundary
     trial = MarkerTrajectories(ANATOMICAL_MARKERS + KEYPOINTS, pos, 60.0, traj.times)
     # Stitching is exact when the solver converges. At the setups' 1e-5 it stops early in the
-    # arms' flat directions and the result depends on the frame IK started from; at the default
-    # 1e-7 the arms still wander by up to 0.07 deg on some CPUs (0.03 deg on others); at 1e-8
-    # every DOF agrees to 0.001 deg. So this checks the stitching at 1e-8.
-    cfg = IKConfig(opensim_log_level="error", accuracy=1e-8)
+    # arms' flat directions and the result depends on the frame IK started from; at 1e-7 the
+    # arms still wander by up to 0.07 deg on some CPUs; at the default 1e-8 every DOF agrees.
+    cfg = IKConfig(opensim_log_level="error")
 
     serial = run_ik(model_path, trial, tmp_path / "serial", name="walk", config=cfg)
     chunked = run_ik_chunked(
