@@ -24,7 +24,8 @@ from pipeline.camera import save_cameras
 from pipeline.errors import ModelAssetError, PipelineError
 from pipeline.io.atomic import write_json_atomic
 from services.cli.errors import friendly
-from services.cli.model_fetch import check_wheel, download_wheel, install_from_wheel
+from services.cli.model_fetch import install_from_archive
+from services.cli.source_archives import check_archive, download_archive
 
 console = Console(soft_wrap=True)
 DEMO_ENTRY = "pose2sim-demo-single"
@@ -43,11 +44,11 @@ def ensure_installed(entry: ModelEntry, wheel: Path | None) -> None:
     with tempfile.TemporaryDirectory(prefix="markerflow-sample-") as tmp:
         if wheel is None:
             console.print(f"  downloading {source.requirement}")
-            wheel = download_wheel(source, Path(tmp))
+            wheel = download_archive(source, Path(tmp))
         elif not wheel.is_file():
             raise ModelAssetError(f"--wheel {wheel} does not exist")
-        check_wheel(source, wheel)
-        install_from_wheel(entry, wheel)
+        check_archive(source, wheel)
+        install_from_archive(entry, source, wheel)
 
 
 def sample_session(into: Path) -> Path:

@@ -20,8 +20,49 @@ def test_manifest_lists_required_models() -> None:
 
 
 def test_installed_assets_verify() -> None:
+    # An on-request model (blazepose-heavy) is checked once it was fetched.
     for m in load_registry().models:
-        assert m.verify() == [], f"{m.name}: run `markerflow models fetch`"
+        if m.requested():
+            assert m.verify() == [], f"{m.name}: run `markerflow models fetch`"
+
+
+NPM_SOURCE = """
+schema = 1
+[sources.npm]
+kind = "npm-tarball"
+package = "@scope/pkg@1.0"
+tarball = "scope-pkg-1.0.tgz"
+url = "https://registry.npmjs.org/@scope/pkg/-/pkg-1.0.tgz"
+sha256 = "{sha}"
+"""
+
+
+def test_npm_source_needs_its_url_and_known_kinds() -> None:
+    reg = parse_manifest(NPM_SOURCE.format(sha="0" * 64))
+    assert reg.sources["npm"].archive == "scope-pkg-1.0.tgz"
+    text = NPM_SOURCE.format(sha="0" * 64)
+    with pytest.raises(RegistryError, match="source npm \\(npm-tarball\\) has no 'url'"):
+        parse_manifest("\n".join(line for line in text.splitlines() if "url" not in line))
+    with pytest.raises(RegistryError, match="'conda' is not one of"):
+        parse_manifest(text.replace('kind = "npm-tarball"', 'kind = "conda"'))
+
+
+def test_bad_fetch_mode_and_default_pose_rejected() -> None:
+    model = """
+[[models]]
+name = "x"
+version = "1"
+kind = "pose"
+source = "local"
+license = "MIT"
+fetch = "{fetch}"
+files = []
+"""
+    with pytest.raises(RegistryError, match="fetch 'sometimes'"):
+        parse_manifest("schema = 1\n" + model.format(fetch="sometimes"))
+    with pytest.raises(RegistryError, match="default_pose 'y' is not a pose model"):
+        parse_manifest('schema = 1\ndefault_pose = "y"\n' + model.format(fetch="on-request"))
+    assert parse_manifest('schema = 1\ndefault_pose = "x"\n' + model.format(fetch="default"))
 
 
 def test_unknown_model_names_the_known_ones() -> None:
