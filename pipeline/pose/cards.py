@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Final, Literal, TypeVar
 
-from models.registry import assets_root, sha256_of
+from models.registry import assets_root, load_registry, sha256_of
 from pipeline.errors import PoseModelError
 from pipeline.pose.layouts import get_layout
 from pipeline.pose.onnx_sessions import inspect_session
@@ -280,8 +280,18 @@ def _get(kind: str, cards: list[Card], name: str | None, version: str | None, hi
 
 
 def get_pose_model(name: str | None = None, version: str | None = None) -> PoseModelCard:
-    """The card of a registered pose model (latest version unless one is named)."""
-    return _get(POSE_KIND, list_pose_models(), name, version, ADD_POSE_HINT)
+    """The card of a registered pose model (latest version unless one is named).
+
+    ``name=None`` is ``auto``: the only registered model; with several, the manifest's
+    ``default_pose`` if it is one of them (so fetching blazepose-heavy beside it changes no
+    default run), else an error asking for a name.
+    """
+    cards = list_pose_models()
+    names = {c.name for c in cards}
+    default = load_registry().default_pose
+    if name is None and len(names) > 1 and default in names:
+        name = default
+    return _get(POSE_KIND, cards, name, version, ADD_POSE_HINT)
 
 
 def get_detector_model(name: str | None = None, version: str | None = None) -> DetectorCard:

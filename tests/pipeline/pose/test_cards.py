@@ -78,6 +78,21 @@ def test_latest_version_and_force(models_dir: Path, onnx_dir: Path) -> None:
         get_pose_model("x")
 
 
+def test_auto_runs_the_manifests_default_pose_beside_others(
+    models_dir: Path, onnx_dir: Path
+) -> None:
+    # blazepose-full is the manifest's default_pose: a model fetched or added beside it (e.g.
+    # blazepose-heavy) leaves `--pose auto` on it; without it, auto asks for a name.
+    add_pose_model(onnx_dir / "heatmap.onnx", "coco-17", "blazepose-heavy")
+    assert get_pose_model().name == "blazepose-heavy"  # the only one
+    add_pose_model(onnx_dir / "heatmap.onnx", "coco-17", "mine")
+    with pytest.raises(PoseModelError, match="several pose models.*name one of"):
+        get_pose_model()
+    add_pose_model(onnx_dir / "heatmap.onnx", "coco-17", "blazepose-full")
+    assert get_pose_model().name == "blazepose-full"
+    assert get_pose_model("mine").name == "mine"
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
