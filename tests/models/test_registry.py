@@ -26,6 +26,18 @@ def test_installed_assets_verify() -> None:
             assert m.verify() == [], f"{m.name}: run `markerflow models fetch`"
 
 
+def test_blazepose_heavy_is_on_request_from_the_npm_tarball() -> None:
+    reg = load_registry()
+    heavy = reg.get("blazepose-heavy", kind="pose")
+    source = reg.sources[heavy.source]
+    assert heavy.on_request and not reg.get("blazepose-full").on_request
+    assert (heavy.convert, heavy.detector) == ("blazepose-landmark", "blazepose-detector")
+    assert source.kind == "npm-tarball" and source.requirement == "@mediapipe/pose@0.5.1675469404"
+    assert source.url.endswith("/@mediapipe/pose/-/pose-0.5.1675469404.tgz")
+    assert heavy.files[0].member == "package/pose_landmark_heavy.tflite"
+    assert reg.default_pose == "blazepose-full"
+
+
 NPM_SOURCE = """
 schema = 1
 [sources.npm]

@@ -1,8 +1,11 @@
 """The converted BlazePose ONNX models against Google's own TFLite runtime (ai-edge-litert).
 
 Tolerances (float32 on both sides; the observed gaps are about 10x smaller):
-- landmark model: x, y, z in crop pixels (of 256) and visibility/presence logits within
-  0.01; heatmap logits within 0.01; world landmarks (m) within 1e-3; presence within 1e-4;
+- landmark models (full, and heavy where it was fetched): x, y, z in crop pixels (of 256) and
+  visibility/presence logits within 0.01; heatmap logits within 0.01; world landmarks (m)
+  within 1e-3; presence within 1e-4. On the real crops below heavy's largest gaps are 4.2e-3
+  (landmarks; x, y 8e-4 px), 8e-4 (heatmap), 1e-5 m and 2.2e-5 (presence); full's 2.2e-3,
+  1.7e-4, 4e-5 m and 3.5e-6;
 - detector: box/keypoint regressions (pixels of 224) and score logits within 0.01.
 """
 
@@ -36,6 +39,8 @@ TOLERANCE = {
 
 def _tflite(name: str) -> Path:
     model = load_registry().get(name)
+    if model.on_request and model.verify():
+        pytest.skip(f"{name} is fetched on request: markerflow models fetch {name}")
     return model.file(model.files[0].path)
 
 
@@ -82,9 +87,10 @@ def _real_crops(size: int, mean: float, std: float, torso: bool) -> np.ndarray:
     return x
 
 
-def test_landmark_model_matches_litert_on_real_frames() -> None:
+@pytest.mark.parametrize("name", ["blazepose-full", "blazepose-heavy"])
+def test_landmark_model_matches_litert_on_real_frames(name: str) -> None:
     x = _real_crops(256, 0.0, 255.0, torso=True)
-    got, ref = _both("blazepose-full", "blazepose-landmark", x)
+    got, ref = _both(name, "blazepose-landmark", x)
     _assert_close(got, ref)
     assert ref["presence"].min() > 0.5  # the crops do hold the person
 

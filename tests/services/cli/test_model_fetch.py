@@ -281,3 +281,39 @@ def test_fetch_converts_blazepose_and_registers_its_cards(
     (pose.directory() / "card.json").unlink()
     assert [m.name for m in fetch_all(reg)] == ["blazepose-full"]
     assert get_pose_model("blazepose-full").sha256 == pose.sha256  # the conversion is deterministic
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_fetch_converts_blazepose_heavy_from_its_npm_tarball(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A tarball holding the real heavy TFLite at the member the manifest names.
+    real = load_registry()
+    heavy = real.get("blazepose-heavy")
+    if heavy.verify():
+        pytest.skip("fetched on request: markerflow models fetch blazepose-heavy")
+    source = real.sources[heavy.source]
+    tarball = tmp_path / source.archive
+    with tarfile.open(tarball, "w:gz") as tf:
+        tf.add(heavy.file(heavy.files[0].path), heavy.files[0].member)
+    det = real.get("blazepose-detector")
+    wheel = tmp_path / real.sources[det.source].archive
+    with zipfile.ZipFile(wheel, "w") as zf:
+        zf.write(det.file(det.files[0].path), det.files[0].member)
+    text = (Path(models.registry.__file__).with_name("manifest.toml")).read_text()
+    text = text.replace(source.sha256, sha256_of(tarball))
+    reg = parse_manifest(text.replace(real.sources[det.source].sha256, sha256_of(wheel)))
+    both = ("blazepose-heavy", "blazepose-detector")
+    reg = type(reg)(tuple(m for m in reg.models if m.name in both), reg.sources, reg.default_pose)
+    monkeypatch.setenv("MARKERFLOW_MODELS_DIR", str(tmp_path / "assets"))
+
+    # Named, heavy comes with its detector (from the mediapipe wheel, given here as a copy).
+    done = fetch_all(reg, [tarball, wheel], names=["blazepose-heavy"])
+    assert sorted(m.name for m in done) == sorted(both)
+    card = get_pose_model("blazepose-heavy")
+    assert card.license == "Apache-2.0" and card.converter == CONVERTER_VERSION
+    assert card.detector == "blazepose-detector" and "heavy" in card.attribution
+    assert card.source.endswith(f"(sha256 {heavy.files[0].sha256})")
+    assert sha256_of(card.model_path()) == card.sha256
+    assert fetch_all(reg) == []  # installed and converted: nothing to do, offline too
