@@ -2,7 +2,8 @@
 
 The sample (`markerflow sample pose2sim-demo`: four hardware-synced 1080x1920 videos, 60 fps,
 100 frames, Qualisys calibration, no static trial) goes through ``process`` on the whole rig
-and on every camera pair (:mod:`benchmarks.consistency`), once per enhancer. The pose model runs
+and on every camera pair (:mod:`benchmarks.consistency`), once per enhancer. The pose model (the
+run config's ``pose.model``: ``auto`` or a registered model, e.g. ``blazepose-heavy``) runs
 once, on the first enhancer's whole-rig run; every later run reads those 2D keypoints, since
 they do not depend on the enhancer or on the other cameras.
 
@@ -41,9 +42,11 @@ from benchmarks.consistency import (
 )
 from benchmarks.consistency import run as run_consistency
 from benchmarks.pose2sim_run import kinematics_on_frames, prepare_project, run_pose2sim
+from pipeline.config import PoseChoice, RunConfig
 from pipeline.io.atomic import write_json_atomic
 from pipeline.pose.keypoint_files import read_keypoints_npz
 from pipeline.session import load_session
+from pipeline.stage_configs import SyncConfig
 
 V03 = "opencap-v0.3"
 RIG_POSE = "rig-pose-session"
@@ -94,20 +97,30 @@ def run(
     enhancers: Sequence[str],
     progress: Callable[[str], None] | None = None,
     pose2sim_python: Path | None = None,
+    pose: PoseChoice | None = None,
 ) -> dict[str, Any]:
-    """Every enhancer in ``enhancers`` (the first is the default, whose numbers are on top);
-    with ``pose2sim_python``, Pose2Sim too, on the whole rig's 2D keypoints."""
+    """Every enhancer in ``enhancers`` (the first is the default, whose numbers are on top),
+    on the 2D keypoints of ``pose`` (default: ``auto``); with ``pose2sim_python``, Pose2Sim
+    too, on the whole rig's 2D keypoints."""
     session = load_session(session_dir)
     cameras = session.camera_names
     trial = next(t.name for t in session.trials if t.kind == "dynamic")
     source = Path(session_dir)
-    out: dict[str, Any] = {"session": str(session_dir), "cameras": list(cameras), "trial": trial}
+    pose = pose or PoseChoice()
+    config = RunConfig(pose=pose, sync=SyncConfig(method=session.sync or "auto"))
+    out: dict[str, Any] = {
+        "session": str(session_dir),
+        "cameras": list(cameras),
+        "trial": trial,
+        "pose_model": pose.model,
+    }
     rigs: dict[str, tuple[Path, dict[str, Any]]] = {}
     for i, name in enumerate(enhancers):
         work = workdir / name
         result = run_consistency(
             source,
             work,
+            config=config,
             bench=ConsistencyConfig(sizes=(2,), enhancer=name),
             progress=None if progress is None else (lambda s, n=name: progress(f"{n}: {s}")),
         )
@@ -186,7 +199,8 @@ def _against_pose2sim(
 
 def summary(result: dict[str, Any]) -> str:
     """Markdown tables: pose per camera, then pairs and disjoint splits per enhancer."""
-    lines = ["| camera | pose fps | detected | mean confidence |", "|---|---|---|---|"]
+    lines = [f"pose model: {result.get('pose_model', 'auto')}", ""]
+    lines += ["| camera | pose fps | detected | mean confidence |", "|---|---|---|---|"]
     for cam, s in result["pose"].items():
         fps = "" if s["fps"] is None else f"{s['fps']:.1f}"
         conf = "" if s["mean_confidence"] is None else f"{s['mean_confidence']:.2f}"

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from pipeline.config import default_of, help_text
 from services.cli.bench_options import Pose2SimPython
 from services.cli.errors import friendly
 
@@ -40,23 +41,32 @@ def real(
         typer.Option(help="Comma-separated enhancers (default: the layout's default, then all)."),
     ] = "",
     pose2sim_python: Pose2SimPython = None,
+    pose: Annotated[str, typer.Option(help=help_text("pose.model"))] = default_of("pose.model"),
 ) -> None:
-    """The real Pose2Sim sample (`markerflow sample pose2sim-demo`) from its videos through the
-    registered pose model: pose per camera, reprojection, every camera pair and the disjoint
-    pairs against the whole rig, per step seconds, per enhancer."""
+    """The real Pose2Sim sample (`markerflow sample pose2sim-demo`) from its videos through a
+    registered pose model (`--pose`): pose per camera, reprojection, every camera pair and the
+    disjoint pairs against the whole rig, per step seconds, per enhancer."""
     from benchmarks.real import run, summary, write_json
+    from pipeline.config import RunConfig
     from pipeline.pose.cards import get_pose_model
     from services.cli.sample_cmd import sample_session
 
+    choice = RunConfig.from_dict({"pose": {"model": pose}}).pose
+    if choice.model == "stub":
+        raise typer.BadParameter(
+            "the real sample needs a pose model, not the stub", param_hint="--pose"
+        )
+    card = get_pose_model(None if choice.model == "auto" else choice.model)
     session = sample_session(workdir)
-    names = enhancers_for(get_pose_model(None).layout, enhancers)
-    with console.status("bench real") as status:
+    names = enhancers_for(card.layout, enhancers)
+    with console.status(f"bench real ({card.name})") as status:
         result = run(
             session,
             workdir / "runs",
             names,
             progress=lambda s: status.update(s),
             pose2sim_python=pose2sim_python,
+            pose=choice,
         )
     console.print(summary(result), markup=False, highlight=False, soft_wrap=True)
     if json_path:

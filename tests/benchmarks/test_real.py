@@ -5,9 +5,11 @@ import json
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
 
 from benchmarks.real import V03, run, summary
 from pipeline.camera import cameras_to_dict
+from pipeline.config import PoseChoice
 from pipeline.synthetic.trials import synthesize_trial
 from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
 
@@ -36,8 +38,8 @@ def _walk_session(out: Path) -> Path:
 @pytest.mark.slow
 def test_every_enhancer_reports_pairs_pose_and_its_distance_to_v03(tmp_path) -> None:
     session = _walk_session(tmp_path / "session")
-    result = run(session, tmp_path / "runs", [V03, "markerflow-lstm"])
-    assert result["default_enhancer"] == V03
+    result = run(session, tmp_path / "runs", [V03, "markerflow-lstm"], pose=PoseChoice("auto"))
+    assert result["default_enhancer"] == V03 and result["pose_model"] == "auto"
     assert set(result["enhancers"]) == {V03, "markerflow-lstm"}
     for cam, stats in result["pose"].items():
         assert stats["frames"] > 0 and stats["fps"] > 0, cam
@@ -51,4 +53,15 @@ def test_every_enhancer_reports_pairs_pose_and_its_distance_to_v03(tmp_path) -> 
     # No Pose2Sim venv given: the field is there, empty, and the result says how to fill it.
     assert ours["real"]["vs_pose2sim_deg"] is None and "skipped" in result["pose2sim"]
     assert {"triangulation", "enhancement", "scaling", "ik"} <= set(result["seconds"])
-    assert "| pairs, mean |" in summary(result)
+    assert "| pairs, mean |" in summary(result) and "pose model: auto" in summary(result)
+
+
+def test_bench_real_pose_is_the_run_configs_pose_model(tmp_path: Path) -> None:
+    from services.cli.main import app
+
+    args = ["bench", "real", "--workdir", str(tmp_path)]
+    result = CliRunner().invoke(app, [*args, "--pose", "nope"])
+    assert result.exit_code != 0 and "no pose model 'nope'" in result.output
+    result = CliRunner().invoke(app, [*args, "--pose", "stub"])
+    assert result.exit_code != 0 and "not the stub" in result.output
+    assert not (tmp_path / "runs").exists()  # refused before anything ran
