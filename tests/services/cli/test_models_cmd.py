@@ -19,6 +19,14 @@ def test_models_list_shows_verified_models() -> None:
     assert "missing" not in result.output and "corrupt" not in result.output
 
 
+def test_models_list_names_the_fetch_of_an_on_request_model(tmp_path: Path) -> None:
+    env = {"COLUMNS": "300", "MARKERFLOW_MODELS_DIR": str(tmp_path)}
+    result = CliRunner().invoke(app, ["models", "list", "--no-verify"], env=env)
+    assert result.exit_code == 0, result.output
+    heavy = next(line for line in result.output.splitlines() if "blazepose-heavy" in line)
+    assert "not fetched (on request: markerflow models fetch blazepose-heavy)" in heavy
+
+
 def test_models_fetch_is_idempotent() -> None:
     result = CliRunner().invoke(app, ["models", "fetch"])
     assert result.exit_code == 0, result.output
