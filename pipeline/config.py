@@ -36,7 +36,8 @@ MIN_CAMERAS = 2
 
 @dataclass(frozen=True)
 class PoseChoice:
-    #: "auto" (the registered pose model), "stub" (the colored-disk detector for synthetic
+    #: "auto" (the registered pose model; with several, the manifest's ``default_pose``,
+    #: see pipeline.pose.cards.get_pose_model), "stub" (the colored-disk detector for synthetic
     #: test videos) or a registered pose model's name.
     model: str = "auto"
 
@@ -110,8 +111,9 @@ class Limits(NamedTuple):
 #: help text read them from here.
 LIMITS: dict[str, Limits] = {
     "pose.model": Limits(
-        description="'auto' (the registered pose model), a registered pose model's name, "
-        "or 'stub' (the colored-disk detector for synthetic test videos)"
+        description="'auto' (the registered pose model; with several, the manifest's "
+        "default_pose), a registered pose model's name, or 'stub' (the colored-disk detector "
+        "for synthetic test videos)"
     ),
     "selection.cameras": Limits(description="a subset of the calibration's cameras"),
     "sync.max_lag_frames": Limits(ge=1, le=10_000),
