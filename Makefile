@@ -11,7 +11,7 @@ BENCH_OUT ?= bench-output
 WEB := services/dashboard/web
 DASHBOARD := services/dashboard/static/index.html
 
-.PHONY: setup demo test lint bench clean train-enhancer
+.PHONY: setup demo test lint bench bench-enhancers clean train-enhancer
 
 setup: $(INSTALLED) $(ASSETS) $(DASHBOARD)
 
@@ -58,6 +58,12 @@ TRAIN_OUT ?= training-output
 CMU_C3D := $(wildcard ../shared/mocap/cmu/*.c3d)
 train-enhancer: setup
 	$(BIN)/markerflow train run --preset $(PRESET) --out $(TRAIN_OUT)/$(PRESET) $(foreach f,$(CMU_C3D),--c3d $(f))
+
+# Every registered enhancer side by side (synthetic, placements, the real sample and, where
+# ../shared/mocap/cmu exists, real marker-based motion).
+bench-enhancers: setup
+	mkdir -p $(BENCH_OUT)
+	$(BIN)/markerflow bench enhancers $(foreach f,$(CMU_C3D),--c3d $(f)) --json $(BENCH_OUT)/enhancers.json
 
 clean:
 	rm -rf $(VENV) models/assets demo-output bench-output .pytest_cache .ruff_cache \

@@ -68,7 +68,7 @@ class EnhancersBenchConfig:
     placement_motions: tuple[str, ...] = ()
 
 
-def _enhancers(config: EnhancersBenchConfig) -> dict[str, object]:
+def load_enhancers(config: EnhancersBenchConfig) -> dict[str, object]:
     from training.evaluate import local_enhancer
 
     names = config.enhancers or tuple(m.name for m in load_registry().of_kind("enhancer"))
@@ -91,7 +91,7 @@ def _enhanced(
     return markers.merged(keypoints)
 
 
-def _score(
+def score(
     name: str,
     enhancer: object,
     static_kp: MarkerTrajectories,
@@ -182,7 +182,7 @@ def placement(
             )
             for name, enh in enhancers.items():
                 cdir = workdir / "placement" / cond / name / motion
-                rows[name][cond][motion] = _score(
+                rows[name][cond][motion] = score(
                     name, enh, static_kp, trial_kp, trial, name in registered, cdir
                 )
     return rows
@@ -204,10 +204,29 @@ def kinematics(
         static, trial = _trials(acc, motion)  # exactly benchmarks.accuracy.run_motion's trials
         for name, enh in enhancers.items():
             cdir = workdir / name / motion
-            rows[name][motion] = _score(
+            rows[name][motion] = score(
                 name, enh, static.keypoints, trial.keypoints, trial, name in registered, cdir
             )
     return rows
+
+
+def summarize_rows(members: list[dict]) -> dict[str, float]:
+    """Kinematics rows -> their mean rot/trans RMSE and worst DOF; failed rows counted."""
+    rows = [r for r in members if "error" not in r]
+    failed = len(members) - len(rows)
+    if not rows:
+        return {
+            "rot_mean_deg": float("nan"),
+            "rot_max_deg": float("nan"),
+            "trans_mean_mm": float("nan"),
+            "failed": failed,
+        }
+    return {
+        "failed": failed,
+        "rot_mean_deg": float(np.mean([r["rot_mean_deg"] for r in rows])),
+        "rot_max_deg": float(np.max([r["rot_max_deg"] for r in rows])),
+        "trans_mean_mm": float(np.mean([r["trans_mean_mm"] for r in rows])),
+    }
 
 
 def summarize(per_motion: dict[str, dict]) -> dict[str, dict[str, float]]:
@@ -217,27 +236,11 @@ def summarize(per_motion: dict[str, dict]) -> dict[str, dict[str, float]]:
         "out_of_distribution": [n for n in names if not MOTIONS[n].in_distribution],
         "overall": list(names),
     }
-    out = {}
-    for group, members in groups.items():
-        if not members:
-            continue
-        rows = [per_motion[n] for n in members if "error" not in per_motion[n]]
-        failed = len(members) - len(rows)
-        if not rows:
-            out[group] = {
-                "rot_mean_deg": float("nan"),
-                "rot_max_deg": float("nan"),
-                "trans_mean_mm": float("nan"),
-                "failed": failed,
-            }
-            continue
-        out[group] = {
-            "failed": failed,
-            "rot_mean_deg": float(np.mean([r["rot_mean_deg"] for r in rows])),
-            "rot_max_deg": float(np.max([r["rot_max_deg"] for r in rows])),
-            "trans_mean_mm": float(np.mean([r["trans_mean_mm"] for r in rows])),
-        }
-    return out
+    return {
+        group: summarize_rows([per_motion[n] for n in members])
+        for group, members in groups.items()
+        if members
+    }
 
 
 def run(
@@ -249,7 +252,7 @@ def run(
     from training.presets import get_preset
 
     t0 = time.perf_counter()
-    enhancers = _enhancers(config)
+    enhancers = load_enhancers(config)
     if progress:
         progress("test set")
     limit = (

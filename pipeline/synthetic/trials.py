@@ -284,6 +284,42 @@ def synthesize_trial(
     )
 
 
+def trial_from_coordinates(
+    name: str, coordinates: Coordinates, seed: int, noise_mm: float = 0.0
+) -> SyntheticTrial:
+    """Recorded motion (e.g. marker-based mocap via pipeline.opensim.mocap) performed by the
+    subject of ``seed``: every COORDINATES column as given, translations included (no
+    grounding: the recording put the body where it was), keypoint noise as in
+    :func:`synthesize_trial`. The rate is the coordinates' own."""
+    if not (np.isfinite(noise_mm) and noise_mm >= 0):
+        raise MotionLibraryError(f"noise_mm must be a finite value >= 0, got {noise_mm}")
+    missing = [c for c in COORDINATES if c not in coordinates.names]
+    if missing or coordinates.times.size < 2:
+        raise MotionLibraryError(f"{name}: needs 2+ frames of every coordinate; lacks {missing}")
+    values = coordinates.values[:, [coordinates.names.index(c) for c in COORDINATES]]
+    rate_hz = float(1.0 / np.median(np.diff(coordinates.times)))
+    subject = make_subject(seed)
+    rig = _rig(subject)
+    pos = _forward(rig, values)
+    clean = pos[:, rig.index(KEYPOINT_MARKERS)]
+    key = [int(seed), _NOISE_STREAM, *name.encode()]
+    rng = np.random.default_rng(np.random.SeedSequence(key))
+    noisy = clean + rng.normal(0.0, noise_mm * 1e-3, clean.shape) if noise_mm > 0 else clean
+    return SyntheticTrial(
+        motion=name,
+        seed=int(seed),
+        noise_mm=float(noise_mm),
+        rate_hz=rate_hz,
+        subject=subject,
+        coordinates=Coordinates(COORDINATES, values, coordinates.times),
+        keypoints=_with_root(noisy, rate_hz),
+        keypoints_clean=_with_root(clean, rate_hz),
+        markers=MarkerTrajectories.from_array(
+            ANATOMICAL_MARKERS, pos[:, rig.index(ANATOMICAL_MARKERS)], rate_hz
+        ),
+    )
+
+
 def _with_root(points: np.ndarray, rate_hz: float) -> MarkerTrajectories:
     """``(T, 19, 3)`` KEYPOINT_MARKERS -> the 20 KEYPOINTS, midHip the mean of the hips."""
     by_name = dict(zip(KEYPOINT_MARKERS, np.moveaxis(points, 1, 0), strict=True))

@@ -234,10 +234,15 @@ def bench_enhancers(
         Path, typer.Option(help="Where --real keeps the sample and its runs.")
     ] = Path("bench-output/real"),
     pose2sim_python: Pose2SimPython = None,
+    c3d: C3dOpt = None,
+    real_motion_s: Annotated[
+        float, typer.Option(min=1.0, help="Seconds of each --c3d recording scored.")
+    ] = 10.0,
 ) -> None:
     """Test-set RMSE and kinematic accuracy of every registered enhancer, side by side, on
     our keypoint placement, on placements no enhancer was trained on and, with --real, on the
-    real sample's camera pairs (no ground truth there: agreement, not accuracy)."""
+    real sample's camera pairs (no ground truth there: agreement, not accuracy) and, with
+    --c3d, on real marker-based motion driving a bench subject."""
     from benchmarks.enhancers import (
         PLACEMENTS,
         EnhancersBenchConfig,
@@ -264,14 +269,46 @@ def bench_enhancers(
     with step_progress() as bar:
         task = bar.add_task("enhancers", total=None)
         result = run(cfg, progress=lambda m: bar.update(task, description=f"enhancers: {m}"))
+    if c3d:
+        _add_real_motion(result, cfg, c3d, real_motion_s, workdir)
     if real:
         _add_real(result, workdir, pose2sim_python)
     console.print(markdown_table(result), markup=False, highlight=False, soft_wrap=True)
     if "real_sample" in result:
         console.print(real_summary(result["real_sample"]), markup=False, soft_wrap=True)
+    if c3d:
+        from benchmarks.real_motion import table
+
+        rows = {n: e["real_motion"] for n, e in result["enhancers"].items() if "real_motion" in e}
+        console.print("\n".join(table(rows, [str(p) for p in c3d])), markup=False, soft_wrap=True)
     if json_path:
         write_json(result, json_path)
         console.print(f"wrote {json_path}")
+
+
+def _add_real_motion(
+    result: dict, cfg: object, c3d: list[Path], seconds: float, workdir: Path
+) -> None:
+    """``enhancers.NAME.real_motion`` (benchmarks.real_motion) and its table."""
+    from benchmarks.enhancers import load_enhancers
+    from benchmarks.real_motion import RealMotionConfig
+    from benchmarks.real_motion import run as run_real_motion
+    from models.registry import load_registry
+
+    config = RealMotionConfig(c3d_files=tuple(str(p) for p in c3d), window_s=seconds)
+    enhancers = load_enhancers(cfg)  # type: ignore[arg-type]
+    registered = {e.name for e in load_registry().of_kind("enhancer")}
+    with console.status("real motion") as status:
+        rows = run_real_motion(
+            config, enhancers, registered, workdir / "real-motion", lambda m: status.update(m)
+        )
+    for name, entry in rows.items():
+        result["enhancers"][name]["real_motion"] = entry
+    result.setdefault("config", {})["real_motion"] = {
+        "c3d_files": [Path(p).name for p in config.c3d_files],
+        "window_s": config.window_s,
+        "seed": config.seed,
+    }
 
 
 def real_summary(real: dict) -> str:
