@@ -111,7 +111,8 @@ def score(
     except PipelineError as exc:  # a bad enhancer fails scaling: record, go on
         return {"error": str(exc), "seconds": time.perf_counter() - t0}
     err = kinematic_error(trial.coordinates, ik.coordinates)
-    return {**err.summary(), "seconds": time.perf_counter() - t0}
+    worst = max(err.rot_rmse_deg, key=err.rot_rmse_deg.__getitem__)
+    return {**err.summary(), "worst_dof": worst, "seconds": time.perf_counter() - t0}
 
 
 def _acc(config: EnhancersBenchConfig) -> AccuracyConfig:

@@ -117,7 +117,7 @@ def table(result: dict[str, dict[str, Any]], files: Sequence[str]) -> list[str]:
     """Markdown: per file, each enhancer's mean / worst-DOF RMSE (deg); * = in its training."""
     names = list(result)
     lines = [
-        "## Real motion (C3D), deg: mean / worst DOF (* in that enhancer's training data)",
+        "## Real motion (C3D), deg: mean / worst DOF (* in that enhancer's training data) (which)",
         "",
         "| file | " + " | ".join(names) + " |",
         "|---" * (len(names) + 1) + "|",
@@ -130,7 +130,9 @@ def table(result: dict[str, dict[str, Any]], files: Sequence[str]) -> list[str]:
                 cells.append("failed")
                 continue
             mark = "*" if r["in_training"] else ""
-            cells.append(f"{r['rot_mean_deg']:.1f} / {r['rot_max_deg']:.1f}{mark}")
+            cells.append(
+                f"{r['rot_mean_deg']:.1f} / {r['rot_max_deg']:.1f}{mark} ({r['worst_dof']})"
+            )
         lines.append(f"| {stem} | " + " | ".join(cells) + " |")
     alls = [result[n]["all"] for n in names]
     lines.append(

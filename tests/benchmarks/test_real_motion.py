@@ -8,6 +8,7 @@ import pytest
 
 from benchmarks.enhancers import EnhancersBenchConfig, load_enhancers
 from benchmarks.real_motion import RealMotionConfig, run, table, trained_on, window
+from pipeline.markers import ROTATIONAL_DOFS
 from pipeline.opensim.mocap import markerset_path
 from pipeline.opensim.model import add_markers, load_model, marker_positions, scale_uniformly
 from pipeline.opensim.setup import markerset_files
@@ -59,3 +60,4 @@ def test_recorded_motion_is_scored_per_enhancer_and_held_out_where_the_card_says
     assert (tmp_path / "work" / "mocap" / "squat.mot").is_file()  # converted once, kept
     lines = table(rows, [str(c3d)])
     assert any(line.startswith("| squat |") and "*" not in line for line in lines)
+    assert rows["markerflow-lstm"]["files"]["squat"]["worst_dof"] in ROTATIONAL_DOFS
