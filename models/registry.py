@@ -69,6 +69,9 @@ class ModelEntry:
     detector: str = ""
     #: One of FETCH_MODES.
     fetch: str = "default"
+    #: An enhancer's body input keypoints, by name (pipeline.markers.FEATURE_SETS); "" means
+    #: v0.3's ``body-15``. pipeline.enhancer checks it against the model's files.
+    features: str = ""
 
     @property
     def is_local(self) -> bool:
@@ -175,6 +178,7 @@ def parse_manifest(text: str) -> Registry:
                 convert=m.get("convert", ""),
                 detector=m.get("detector", ""),
                 fetch=m.get("fetch", "default"),
+                features=m.get("features", ""),
             )
         )
     default_pose = raw.get("default_pose", "")

@@ -1,9 +1,11 @@
-"""Marker enhancement: 20 video keypoints -> 43 anatomical markers (OpenCap contract).
+"""Marker enhancement: video keypoints -> 43 anatomical markers (OpenCap contract).
 
-Each registry enhancer has a body model (15 keypoints -> 35 markers) and an arm model
-(7 keypoints -> 8 markers). For each: subtract the hip midpoint, divide by height, append
-height and mass, standardize with the model's mean/std, run ``[1, T, F]``, then undo the
-height and root normalization on the output.
+Each registry enhancer has a body model (its feature set's keypoints -> 35 markers; v0.3's
+``body-15`` by default, see pipeline.markers.FEATURE_SETS) and an arm model (7 keypoints -> 8
+markers). For each: subtract the hip midpoint, divide by height, append height and mass,
+standardize with the model's mean/std, run ``[1, T, F]``, then undo the height and root
+normalization on the output. The feature set comes from the enhancer (manifest ``features``,
+or a model folder's card.json) and is checked against its files in :func:`check_contract`.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import onnxruntime as ort
 
 from models.registry import ModelEntry, load_registry
 from pipeline.errors import (
+    FeatureSetError,
     InsufficientDataError,
     MissingKeypointsError,
     ModelAssetError,
@@ -28,9 +31,10 @@ from pipeline.markers import (
     ANATOMICAL_MARKERS,
     ARM_FEATURES,
     ARM_RESPONSES,
-    BODY_FEATURES,
     BODY_RESPONSES,
+    DEFAULT_FEATURES,
     ROOT_PAIR,
+    feature_set,
 )
 from pipeline.model_assets import registry_errors
 from pipeline.stage_configs import DEFAULT_ENHANCER, DEFAULT_ENHANCERS, EnhancerConfig
@@ -72,6 +76,13 @@ class Enhancer:
     version: str
     body: SubModel
     arm: SubModel
+    #: The body's feature set (pipeline.markers.FEATURE_SETS).
+    features: str = DEFAULT_FEATURES
+
+    @property
+    def keypoints(self) -> tuple[str, ...]:
+        """Every keypoint it reads (body's, then arm's, then the root pair), once each."""
+        return tuple(dict.fromkeys(self.body.features + self.arm.features + ROOT_PAIR))
 
 
 @dataclass(frozen=True)
@@ -90,6 +101,8 @@ class EnhancementResult:
     model: str
     version: str
     config: EnhancerConfig = field(default_factory=EnhancerConfig)
+    #: The enhancer's body feature set.
+    features: str = DEFAULT_FEATURES
 
     @property
     def invalid_frames(self) -> np.ndarray:
@@ -98,8 +111,31 @@ class EnhancementResult:
 
 def default_enhancer(layout: str | None = None) -> str:
     """The default enhancer for keypoints of a 2D pose ``layout`` (pipeline.pose.layouts
-    names); DEFAULT_ENHANCER for None or a layout not in DEFAULT_ENHANCERS."""
-    return DEFAULT_ENHANCERS.get(layout, DEFAULT_ENHANCER) if layout else DEFAULT_ENHANCER
+    names): DEFAULT_ENHANCERS' measured choice when it is installed, else DEFAULT_ENHANCER
+    (also for None or a layout not in DEFAULT_ENHANCERS)."""
+    chosen = DEFAULT_ENHANCERS.get(layout, DEFAULT_ENHANCER) if layout else DEFAULT_ENHANCER
+    if chosen != DEFAULT_ENHANCER and not load_registry().get(chosen, "enhancer").installed():
+        log.warning(
+            "%s's default enhancer %s is not installed; using %s", layout, chosen, DEFAULT_ENHANCER
+        )
+        return DEFAULT_ENHANCER
+    return chosen
+
+
+def needed_keypoints(name: str) -> tuple[str, ...]:
+    """The keypoints registry enhancer ``name`` reads (its feature set's, the arm's, the
+    root pair), from its manifest entry alone."""
+    entry = load_registry().get(name, kind="enhancer")
+    return tuple(dict.fromkeys(feature_set(entry_features(entry)) + ARM_FEATURES + ROOT_PAIR))
+
+
+def derived_inputs(name: str, layout: str) -> tuple[str, ...]:
+    """The keypoints enhancer ``name`` needs that ``layout`` derives rather than detects
+    (BlazePose's small toes for a ``body-15`` enhancer; none for ``body-13-no-small-toe``)."""
+    from pipeline.pose.layouts import get_layout
+
+    derived = {n for n, _ in get_layout(layout).derived}
+    return tuple(n for n in needed_keypoints(name) if n in derived)
 
 
 def providers() -> list[str]:
@@ -117,38 +153,74 @@ def _session(path: str, threads: int) -> ort.InferenceSession:
     return ort.InferenceSession(path, sess_options=opts, providers=providers())
 
 
-def _sub_model(
-    entry: ModelEntry,
-    part: str,
-    features: tuple[str, ...],
-    responses: tuple[str, ...],
-    threads: int,
-) -> SubModel:
-    mean = np.load(entry.file(f"{part}/mean.npy"), allow_pickle=False).astype(float)
-    std = np.load(entry.file(f"{part}/std.npy"), allow_pickle=False).astype(float)
-    n_in = 3 * len(features) + 2
-    if mean.shape != (n_in,) or std.shape != (n_in,):
-        raise ModelAssetError(
-            f"{entry.name}/{part}: mean/std must have {n_in} values, got {mean.shape}/{std.shape}"
+def check_contract(label: str, features: str, sub: SubModel) -> None:
+    """Raise FeatureSetError unless ``sub``'s ONNX input, output and mean/std widths are the
+    ones its keypoints and markers give (3 per keypoint + height and mass in, 3 per marker out).
+    ``label``: "<enhancer>/<part>" for the message; ``features``: the declared set's name."""
+    n_in, n_out = 3 * len(sub.features) + 2, 3 * len(sub.responses)
+    declared = f"feature set {features!r} ({len(sub.features)} keypoints)"
+    if sub.mean.shape != (n_in,) or sub.std.shape != (n_in,):
+        raise FeatureSetError(
+            f"{label}: mean/std have {sub.mean.shape}/{sub.std.shape} values, but {declared} "
+            f"needs {n_in}; declare the feature set the model was trained with"
         )
-    session = _session(str(Path(entry.file(f"{part}/model.onnx"))), threads)
-    return SubModel(features, responses, session, mean, std)
+    onnx_in = sub.session.get_inputs()[0].shape[-1]
+    onnx_out = sub.session.get_outputs()[0].shape[-1]
+    if isinstance(onnx_in, int) and onnx_in != n_in:
+        raise FeatureSetError(
+            f"{label}: model.onnx takes {onnx_in} inputs, but {declared} needs {n_in}; "
+            "declare the feature set the model was trained with"
+        )
+    if isinstance(onnx_out, int) and onnx_out != n_out:
+        raise FeatureSetError(f"{label}: model.onnx returns {onnx_out} values, expected {n_out}")
+
+
+def sub_model(
+    label: str,
+    features: str,
+    part: str,
+    session: ort.InferenceSession,
+    mean_path: Path,
+    std_path: Path,
+) -> SubModel:
+    """The ``body`` (keypoints of feature set ``features``) or ``arm`` sub-model, checked."""
+    keypoints, responses = (
+        (feature_set(features), BODY_RESPONSES) if part == "body" else (ARM_FEATURES, ARM_RESPONSES)
+    )
+    mean = np.load(mean_path, allow_pickle=False).astype(float)
+    std = np.load(std_path, allow_pickle=False).astype(float)
+    sub = SubModel(keypoints, responses, session, mean, std)
+    check_contract(f"{label}/{part}", features, sub)
+    return sub
 
 
 @registry_errors()
 def load_enhancer(name: str = DEFAULT_ENHANCER, intra_op_threads: int = 1) -> Enhancer:
     """Load a registry enhancer; ONNX sessions are cached per process."""
     entry = load_registry().get(name, kind="enhancer")
-    return Enhancer(
-        name=entry.name,
-        version=entry.version,
-        body=_sub_model(entry, "body", BODY_FEATURES, BODY_RESPONSES, intra_op_threads),
-        arm=_sub_model(entry, "arm", ARM_FEATURES, ARM_RESPONSES, intra_op_threads),
-    )
+    features = entry_features(entry)
+    parts = {
+        part: sub_model(
+            entry.name,
+            features,
+            part,
+            _session(str(Path(entry.file(f"{part}/model.onnx"))), intra_op_threads),
+            entry.file(f"{part}/mean.npy"),
+            entry.file(f"{part}/std.npy"),
+        )
+        for part in ("body", "arm")
+    }
+    return Enhancer(entry.name, entry.version, parts["body"], parts["arm"], features)
 
 
-def _validate(keypoints: MarkerTrajectories, height_m: float, mass_kg: float) -> None:
-    needed = dict.fromkeys(BODY_FEATURES + ARM_FEATURES)
+def entry_features(entry: ModelEntry) -> str:
+    """A registry enhancer's feature set: its manifest ``features``, else v0.3's."""
+    return entry.features or DEFAULT_FEATURES
+
+
+def _validate(
+    keypoints: MarkerTrajectories, needed: tuple[str, ...], height_m: float, mass_kg: float
+) -> None:
     missing = [n for n in needed if n not in keypoints.names]
     if missing:
         raise MissingKeypointsError(
@@ -180,12 +252,12 @@ def enhance(
     LSTM poisons every later frame.
     """
     config = config or EnhancerConfig()
-    _validate(keypoints, height_m, mass_kg)
     enhancer = load_enhancer(config.model, config.intra_op_threads)
+    names = enhancer.keypoints
+    _validate(keypoints, names, height_m, mass_kg)
     n_frames = keypoints.n_frames
     max_gap = int(round(config.max_gap_s * keypoints.rate_hz))
 
-    names = tuple(dict.fromkeys(BODY_FEATURES + ARM_FEATURES))
     raw = keypoints.select(names).positions.reshape(n_frames, -1)
     filled, was_filled = fill_short_gaps(raw, max_gap)
     pos = filled.reshape(n_frames, len(names), 3)
@@ -225,4 +297,5 @@ def enhance(
         model=enhancer.name,
         version=enhancer.version,
         config=config,
+        features=enhancer.features,
     )

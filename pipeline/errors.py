@@ -37,6 +37,10 @@ class ModelAssetError(PipelineError):
     """A registry model or its files are missing or corrupt."""
 
 
+class FeatureSetError(ModelAssetError):
+    """An enhancer names an unknown feature set, or its files disagree with the one it names."""
+
+
 class ScalingError(PipelineError):
     """OpenSim scaling failed or produced implausible scale factors."""
 

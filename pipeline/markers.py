@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Final
 
+from pipeline.errors import FeatureSetError
+
 #: The 20 video keypoints, in markerflow's canonical order. ``midHip`` is the root.
 KEYPOINTS: Final[tuple[str, ...]] = (
     "Neck",
@@ -92,6 +94,16 @@ BODY_RESPONSES: Final[tuple[str, ...]] = (
     "LHJC_study",
 )
 
+#: The body sub-model's input keypoints, by the name an enhancer declares (its manifest entry's
+#: or card's ``features``). ``body-15`` is v0.3's; ``body-13-no-small-toe`` is for layouts
+#: that detect no small toe (BlazePose), so none has to be derived for the enhancer.
+FEATURE_SETS: Final[dict[str, tuple[str, ...]]] = {
+    "body-15": BODY_FEATURES,
+    "body-13-no-small-toe": tuple(n for n in BODY_FEATURES if "SmallToe" not in n),
+}
+#: What an enhancer that declares no feature set was trained with (v0.3, markerflow-lstm 0.1).
+DEFAULT_FEATURES: Final[str] = "body-15"
+
 #: Arm model: 7 keypoints in (plus height and mass), 8 markers out.
 ARM_FEATURES: Final[tuple[str, ...]] = (
     "Neck",
@@ -157,3 +169,10 @@ def indices(names: tuple[str, ...], within: tuple[str, ...] = KEYPOINTS) -> list
     if missing:
         raise KeyError(f"not in the marker list: {', '.join(missing)}")
     return [lookup[n] for n in names]
+
+
+def feature_set(name: str) -> tuple[str, ...]:
+    """The body keypoints of feature set ``name``; raises FeatureSetError for an unknown one."""
+    if name not in FEATURE_SETS:
+        raise FeatureSetError(f"unknown feature set {name!r}; known: {', '.join(FEATURE_SETS)}")
+    return FEATURE_SETS[name]

@@ -130,6 +130,7 @@ def step_enhancement(
     return {
         "model": res.model,
         "version": res.version,
+        "features": res.features,
         "invalid_frames": int(len(res.invalid_frames)),
         "subject_height": height,
     }

@@ -7,34 +7,56 @@ runtime normalization) on the same windows, with the same fixed augmentation: ro
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 
-from pipeline.enhancer import Enhancer, SubModel, providers
-from pipeline.markers import ANATOMICAL_MARKERS, ROOT_PAIR, indices
+from pipeline.enhancer import Enhancer, providers, sub_model
+from pipeline.markers import ANATOMICAL_MARKERS, DEFAULT_FEATURES, ROOT_PAIR, indices
 from pipeline.trajectories import MarkerTrajectories
-from training.augment import PARTS, AugmentConfig, add_noise, rotate, rotation_matrices
+from training.augment import AugmentConfig, add_noise, rotate, rotation_matrices
 from training.windows import WindowSet
 
 
-def local_enhancer(model_dir: Path | str, name: str, version: str, threads: int = 1) -> Enhancer:
-    """An enhancer from a model folder (``body/`` and ``arm/``) that is not registered yet."""
+def folder_features(model_dir: Path | str) -> str:
+    """A model folder's feature set: its card.json ``features``, else v0.3's (older cards)."""
+    card = Path(model_dir) / "card.json"
+    if not card.is_file():
+        return DEFAULT_FEATURES
+    return json.loads(card.read_text()).get("features", DEFAULT_FEATURES)
+
+
+def local_enhancer(
+    model_dir: Path | str,
+    name: str,
+    version: str,
+    threads: int = 1,
+    features: str | None = None,
+) -> Enhancer:
+    """An enhancer from a model folder (``body/``, ``arm/``, card.json) not registered yet;
+    ``features``: its body feature set (default: the card's)."""
     d = Path(model_dir)
+    features = features or folder_features(d)
     subs = {}
-    for part_name, part in PARTS.items():
+    for part_name in ("body", "arm"):
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
         session = ort.InferenceSession(
             str(d / part_name / "model.onnx"), sess_options=opts, providers=providers()
         )
-        mean = np.load(d / part_name / "mean.npy").astype(float)
-        std = np.load(d / part_name / "std.npy").astype(float)
-        subs[part_name] = SubModel(part.features, part.responses, session, mean, std)
-    return Enhancer(name, version, subs["body"], subs["arm"])
+        subs[part_name] = sub_model(
+            name,
+            features,
+            part_name,
+            session,
+            d / part_name / "mean.npy",
+            d / part_name / "std.npy",
+        )
+    return Enhancer(name, version, subs["body"], subs["arm"], features)
 
 
 def enhance_with(
