@@ -25,8 +25,10 @@ from pipeline.markers import (
     ARM_RESPONSES,
     BODY_FEATURES,
     BODY_RESPONSES,
+    DEFAULT_FEATURES,
     FOOT_MARKERS,
     ROOT_PAIR,
+    feature_set,
     indices,
 )
 
@@ -65,6 +67,14 @@ PARTS: Final[dict[str, Part]] = {
     "body": Part("body", BODY_FEATURES, BODY_RESPONSES),
     "arm": Part("arm", ARM_FEATURES, ARM_RESPONSES),
 }
+
+
+def part_for(name: str, features: str = DEFAULT_FEATURES) -> Part:
+    """The ``body`` or ``arm`` part; the body's keypoints are feature set ``features``
+    (pipeline.markers.FEATURE_SETS), the arm's are always ARM_FEATURES."""
+    if name == "body":
+        return Part("body", feature_set(features), BODY_RESPONSES)
+    return PARTS[name]
 
 
 @dataclass(frozen=True)

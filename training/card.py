@@ -9,6 +9,8 @@ from pathlib import Path
 
 import torch
 
+from pipeline.markers import DEFAULT_FEATURES, feature_set
+
 CMU_CREDIT = (
     "Motion capture data from the CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu); "
     "the database was created with funding from NSF EIA-0196217."
@@ -42,9 +44,18 @@ def data_summary(dataset: dict) -> dict:
 
 
 def build_card(
-    name: str, version: str, preset: str, dataset: dict, parts: dict, metrics: dict
+    name: str,
+    version: str,
+    preset: str,
+    dataset: dict,
+    parts: dict,
+    metrics: dict,
+    features: str = DEFAULT_FEATURES,
 ) -> dict:
+    """``features``: the body's feature set (pipeline.markers.FEATURE_SETS); the contract's
+    widths follow from it."""
     summary = data_summary(dataset)
+    body_in = 3 * len(feature_set(features)) + 2
     uses_cmu = bool(summary["c3d_files"])
     return {
         "name": name,
@@ -53,8 +64,9 @@ def build_card(
         "license": "Apache-2.0",
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "preset": preset,
+        "features": features,
         "contract": {
-            "body": {"input": "[batch, time, 47]", "output": "[batch, time, 105]"},
+            "body": {"input": f"[batch, time, {body_in}]", "output": "[batch, time, 105]"},
             "arm": {"input": "[batch, time, 23]", "output": "[batch, time, 24]"},
             "normalization": "keypoints minus hip midpoint, / height; + height, mass; "
             "standardized with mean.npy/std.npy; output x height + hip midpoint",

@@ -18,7 +18,8 @@ import torch
 
 from models.registry import sha256_of
 from pipeline.errors import ModelAssetError
-from training.augment import PARTS
+from pipeline.markers import DEFAULT_FEATURES
+from training.augment import part_for
 
 OPSET: Final[int] = 17
 TOLERANCE: Final[float] = 1e-4
@@ -83,10 +84,16 @@ def check_onnx(
 
 
 def write_part(
-    model: torch.nn.Module, part: str, mean: np.ndarray, std: np.ndarray, model_dir: Path | str
+    model: torch.nn.Module,
+    part: str,
+    mean: np.ndarray,
+    std: np.ndarray,
+    model_dir: Path | str,
+    features: str = DEFAULT_FEATURES,
 ) -> float:
-    """``model_dir/<part>/{model.onnx, mean.npy, std.npy}``; returns the ONNX check's max error."""
-    p = PARTS[part]
+    """``model_dir/<part>/{model.onnx, mean.npy, std.npy}``; returns the ONNX check's max error.
+    ``features``: the body's feature set (pipeline.markers.FEATURE_SETS)."""
+    p = part_for(part, features)
     if mean.shape != (p.n_inputs,) or std.shape != (p.n_inputs,):
         raise ModelAssetError(f"{part}: mean/std must have {p.n_inputs} values")
     d = Path(model_dir) / part
@@ -98,7 +105,12 @@ def write_part(
 
 
 def manifest_block(
-    name: str, version: str, model_dir: Path | str, description: str, attribution: str = ""
+    name: str,
+    version: str,
+    model_dir: Path | str,
+    description: str,
+    attribution: str = "",
+    features: str = DEFAULT_FEATURES,
 ) -> str:
     """The ``[[models]]`` TOML entry for models/manifest.toml (source "local")."""
     d = Path(model_dir)
@@ -112,7 +124,7 @@ def manifest_block(
     ]
     if attribution:
         lines.append(f'attribution = "{attribution}"')
-    lines += [f'description = "{description}"', "files = ["]
+    lines += [f'description = "{description}"', f'features = "{features}"', "files = ["]
     for f in FILES + ("card.json",):
         if (d / f).is_file():
             lines.append(f'  {{ path = "{f}", sha256 = "{sha256_of(d / f)}" }},')

@@ -9,7 +9,8 @@ the paper's LSTMs (4 x 128 body, 5 x 128 arm) trained in parallel, one thread ea
 end to end on the shared 2-core machine. full: 200 subjects, 60 clips per motion, 3000
 procedural clips (8 h), every clip on all 5 uniform variants (~50 h of frames, ~8 GB in RAM),
 the paper's rate (6e-5) and whole epochs (~45k batches) on CUDA. Not run here; an estimate,
-at a few ms per batch on one GPU and tens of epochs: several hours.
+at a few ms per batch on one GPU and tens of epochs: several hours. tiny: a smoke test
+of the whole chain (seconds of data, a few steps), for tests and a first check.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field, replace
 from typing import Final
 
 from pipeline.errors import PipelineError
+from pipeline.markers import feature_set
 from training.dataset import DatasetConfig
 from training.networks import ModelConfig
 from training.train import TrainConfig
@@ -107,7 +109,41 @@ def _full() -> Preset:
     )
 
 
-PRESETS: Final[dict[str, Preset]] = {"small": _small(), "full": _full()}
+def _tiny() -> Preset:
+    body = TrainConfig(
+        part="body",
+        model=ModelConfig(arch="lstm", hidden=16, layers=1),
+        lr=1e-3,
+        max_epochs=2,
+        steps_per_epoch=5,
+        val_windows=64,
+        standardize_windows=64,
+        threads=1,
+    )
+    return Preset(
+        "tiny",
+        "a smoke test of the whole chain in about a minute; not a model to ship",
+        DatasetConfig(
+            n_subjects=10,
+            library_clips_per_motion=1,
+            library_motions=("walk", "squat", "supine", "static"),
+            procedural_clips=6,
+            procedural_duration_s=2.0,
+            workers=1,
+        ),
+        body,
+        replace(body, part="arm"),
+        parallel_parts=False,
+    )
+
+
+PRESETS: Final[dict[str, Preset]] = {"small": _small(), "full": _full(), "tiny": _tiny()}
+
+
+def with_features(preset: Preset, features: str) -> Preset:
+    """``preset`` with the body trained on feature set ``features`` (FeatureSetError if unknown)."""
+    feature_set(features)
+    return replace(preset, body=replace(preset.body, features=features))
 
 
 def get_preset(name: str) -> Preset:

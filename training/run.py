@@ -17,6 +17,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, replace
 from pathlib import Path
 
+from training.augment import part_for
 from training.card import build_card, write_card
 from training.dataset import DatasetConfig, build
 from training.export import manifest_block, write_part
@@ -132,10 +133,14 @@ def run_preset(
         else:
             model, mean, std = r["model"], r["mean"], r["std"]
             info = {k: v for k, v in r.items() if k not in ("model", "mean", "std")}
-        err = write_part(model, part, mean, std, model_dir)
+        err = write_part(model, part, mean, std, model_dir, preset.body.features)
         cfg = info["config"]
+        p = part_for(part, preset.body.features)
         parts_info[part] = {
             "architecture": cfg["model"]["arch"],
+            "features": list(p.features),
+            "input_width": p.n_inputs,
+            "output_width": p.n_outputs,
             "model": cfg["model"],
             "n_parameters": info["n_parameters"],
             "best_epoch": info["best_epoch"],
@@ -179,7 +184,9 @@ def run_preset(
         metrics["reference"]["opencap-v0.3"].pop("motions", None)
     timings["bench_s"] = time.perf_counter() - t
 
-    card = build_card(name, version, preset.name, dataset, parts_info, metrics)
+    card = build_card(
+        name, version, preset.name, dataset, parts_info, metrics, preset.body.features
+    )
     write_card(model_dir / "card.json", card)
     attribution = (
         "markerflow (our own weights); training used the CMU Graphics Lab Motion Capture "
@@ -191,8 +198,11 @@ def run_preset(
         name,
         version,
         model_dir,
-        f"markerflow's own LSTM marker enhancer ({preset.name} preset): body 47->105, arm 23->24",
+        f"markerflow's own LSTM marker enhancer ({preset.name} preset, {preset.body.features}): "
+        f"body {parts_info['body']['input_width']}->{parts_info['body']['output_width']}, "
+        f"arm {parts_info['arm']['input_width']}->{parts_info['arm']['output_width']}",
         attribution,
+        preset.body.features,
     )
     (out / "manifest_block.toml").write_text(block)
     if ship_to is not None:

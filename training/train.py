@@ -23,7 +23,8 @@ import cv2
 import numpy as np
 import torch
 
-from training.augment import PARTS, AugmentConfig, Part, fit_standardizer, make_batch
+from pipeline.markers import DEFAULT_FEATURES
+from training.augment import AugmentConfig, Part, fit_standardizer, make_batch, part_for
 from training.networks import ModelConfig, build_model, n_parameters, warmup_lr
 from training.windows import WindowSet, load_split
 
@@ -34,6 +35,8 @@ Progress = Callable[[dict], None]
 @dataclass(frozen=True)
 class TrainConfig:
     part: str = "body"
+    #: The body's input keypoints (pipeline.markers.FEATURE_SETS); the arm ignores it.
+    features: str = DEFAULT_FEATURES
     model: ModelConfig = field(default_factory=ModelConfig)
     #: The paper's LSTM rate; short runs want more (see training.presets).
     lr: float = 6e-5
@@ -139,7 +142,7 @@ def train(
 ) -> TrainResult:
     """Train ``cfg.part`` on the shards in ``data_dir``; write checkpoint, log and plot."""
     start = time.perf_counter()
-    part = PARTS[cfg.part]
+    part = part_for(cfg.part, cfg.features)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
@@ -266,7 +269,7 @@ def load_checkpoint(path: Path | str) -> tuple[torch.nn.Module, np.ndarray, np.n
     """A best.pt -> (model on CPU, eval mode), mean, std, and its stored config."""
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     cfg = ckpt["config"]
-    part = PARTS[ckpt["part"]]
+    part = part_for(ckpt["part"], cfg.get("features", DEFAULT_FEATURES))
     model = build_model(ModelConfig(**cfg["model"]), part.name, part.n_inputs, part.n_outputs)
     model.load_state_dict(ckpt["state_dict"])
     return model.eval(), ckpt["mean"], ckpt["std"], cfg

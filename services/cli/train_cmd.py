@@ -66,12 +66,21 @@ def run(
     reuse_data: Annotated[
         bool, typer.Option(help="Reuse out/data when its config matches.")
     ] = True,
+    features: Annotated[
+        str | None,
+        typer.Option(
+            help="The body model's input keypoints: body-15 (v0.3's) or body-13-no-small-toe "
+            "(for layouts without small toes, e.g. BlazePose). Default: the preset's."
+        ),
+    ] = None,
 ) -> None:
     """Data, training (body and arm), ONNX export, evaluation and model card, end to end."""
-    from training.presets import get_preset
+    from training.presets import get_preset, with_features
     from training.run import run_preset
 
     p = get_preset(preset)
+    if features is not None:
+        p = with_features(p, features)
     data = _data_config(preset, c3d, mot, workers)
     ship_to = Path(__file__).resolve().parents[2] / "models" / name / version if ship else None
     with step_progress() as bar:
@@ -202,12 +211,13 @@ def export(
     out: Annotated[Path, typer.Option("--out", "-o", help="Model folder (name/version).")],
 ) -> None:
     """Export two checkpoints to ONNX (checked against PyTorch to 1e-4) with mean/std."""
+    from pipeline.markers import DEFAULT_FEATURES
     from training.export import write_part
     from training.train import load_checkpoint
 
     for part, path in (("body", body), ("arm", arm)):
-        model, mean, std, _ = load_checkpoint(path)
-        err = write_part(model, part, mean, std, out)
+        model, mean, std, cfg = load_checkpoint(path)
+        err = write_part(model, part, mean, std, out, cfg.get("features", DEFAULT_FEATURES))
         console.print(f"{part}: {out / part / 'model.onnx'} (max |ONNX - torch| {err:.1e})")
 
 

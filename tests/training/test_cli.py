@@ -45,3 +45,38 @@ def test_bench_enhancers_refuses_unknown_placements() -> None:
 
     res = RUNNER.invoke(app, ["bench", "enhancers", "--quick", "--placements", "shifted,nope"])
     assert res.exit_code != 0 and "nope" in res.output and "v03_fitted" in res.output
+
+
+def test_run_with_a_feature_set_records_it_from_cli_to_card(
+    tiny_data: Path, tmp_path: Path
+) -> None:
+    """`train run --features`: the body is trained on that set, and the card, the manifest
+    block and the model's widths all say so; the result runs without small toes."""
+    import json
+    import shutil
+
+    from pipeline.markers import KEYPOINTS
+    from pipeline.trajectories import MarkerTrajectories
+    from training.evaluate import enhance_with, local_enhancer
+
+    shutil.copytree(tiny_data, tmp_path / "data")  # the tiny preset's data: reused
+    args = ["run", "--preset", "tiny", "--out", str(tmp_path), "--name", "t", "--no-bench"]
+    res = RUNNER.invoke(train_app, [*args, "--features", "body-13-no-small-toe"])
+    assert res.exit_code == 0, res.output
+    model = tmp_path / "model" / "t" / "0.1"
+    card = json.loads((model / "card.json").read_text())
+    assert card["features"] == "body-13-no-small-toe"
+    assert card["contract"]["body"]["input"] == "[batch, time, 41]"
+    assert "RSmallToe" not in card["parts"]["body"]["features"]
+    assert np.load(model / "body" / "mean.npy").shape == (41,)
+    assert 'features = "body-13-no-small-toe"' in (tmp_path / "manifest_block.toml").read_text()
+    enh = local_enhancer(model, "t", "0.1")
+    names = tuple(n for n in KEYPOINTS if "SmallToe" not in n)
+    kp = MarkerTrajectories.from_array(names, np.random.default_rng(0).normal(size=(20, 18, 3)), 60)
+    assert enhance_with(enh, kp, 1.75, 70.0).positions.shape == (20, 43, 3)
+
+
+def test_run_refuses_an_unknown_feature_set(tmp_path: Path) -> None:
+    res = RUNNER.invoke(train_app, ["run", "--preset", "tiny", "--out", str(tmp_path),
+                                    "--features", "body-14"])  # fmt: skip
+    assert res.exit_code == 1 and "unknown feature set 'body-14'" in res.output

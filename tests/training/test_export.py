@@ -50,6 +50,8 @@ def _tiny_model_dir(root: Path, name: str = "tiny-enhancer", version: str = "0")
 def test_exported_model_runs_through_the_enhancer(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # the trial first: it needs the real assets, which the temporary registry below hides
+    trial = synthesize_trial("walk", 3, noise_mm=18.0, duration_s=1.0)
     assets = tmp_path / "assets"
     d = _tiny_model_dir(assets)
     block = manifest_block("tiny-enhancer", "0", d, "a test model")
@@ -62,7 +64,6 @@ def test_exported_model_runs_through_the_enhancer(
     monkeypatch.setenv("MARKERFLOW_MODELS_DIR", str(assets))
     monkeypatch.setattr(enhancer_module, "load_registry", lambda: registry)
     assert registry.get("tiny-enhancer").verify() == []
-    trial = synthesize_trial("walk", 3, noise_mm=18.0, duration_s=1.0)
     s = trial.subject
     res = enhance(trial.keypoints, s.height_m, s.mass_kg, EnhancerConfig(model="tiny-enhancer"))
     assert res.markers.names == ANATOMICAL_MARKERS and res.valid.all()
