@@ -9,8 +9,11 @@ on the very same synthetic trials, summarized in- and out-of-distribution and ov
 Placement: the same kinematics on keypoints placed where no enhancer was trained to expect
 them (training.placement): v0.3's fitted placement, BlazePose's, and random per-subject
 2-4 cm shifts per keypoint, in each segment's frame, static and dynamic trial alike; the
-same noise draws as the standard condition. Unregistered model folders can be added as
-candidates (used right after training).
+same noise draws as the standard condition. BlazePose detects no small toe, so on its
+placement the small toes are derived from the placed heel, foot index and ankle by
+SMALL_TOE_RULE, as a real BlazePose run derives them; an enhancer without small toes in its
+feature set ignores them. Unregistered model folders can be added as candidates (used right
+after training).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from benchmarks.accuracy import AccuracyConfig
 from models.registry import load_registry
 from pipeline.enhancer import enhance, load_enhancer
 from pipeline.errors import PipelineError
+from pipeline.markers import DEFAULT_FEATURES
 from pipeline.metrics import kinematic_error
 from pipeline.opensim.ik import run_ik
 from pipeline.opensim.scaling import scale_model
@@ -42,6 +46,8 @@ REFERENCE = "opencap-v0.3"
 GROUPS = ("in_distribution", "out_of_distribution", "overall")
 #: Placement conditions: a placement file's name, or "shifted" (random, per subject).
 PLACEMENTS = ("v03_fitted", "blazepose", "shifted")
+#: Placements of detectors without small toes: theirs are derived (SMALL_TOE_RULE).
+DERIVED_TOE_PLACEMENTS = ("blazepose",)
 SHIFT_RANGE_M = (0.02, 0.04)
 #: The paper's benchmark activities (Falisse et al. Table II): the placement condition's motions.
 PLACEMENT_MOTIONS = ("walk", "run", "squat", "sit_to_stand", "drop_jump")
@@ -149,6 +155,18 @@ def placed_keypoints(trial: SyntheticTrial, offsets_m: np.ndarray) -> MarkerTraj
     return MarkerTrajectories(kp.names, kp.positions + (moved - clean), kp.rate_hz, kp.times)
 
 
+def with_derived_small_toes(kp: MarkerTrajectories) -> MarkerTrajectories:
+    """``kp`` with RSmallToe/LSmallToe replaced by SMALL_TOE_RULE applied to its own heel, big
+    toe (BlazePose's foot index) and ankle, as a BlazePose run derives them."""
+    from pipeline.pose.blazepose_decoding import small_toe
+
+    pos = kp.positions.copy()
+    for side in "RL":
+        heel, tip, ankle = (pos[:, kp.names.index(side + n)] for n in ("Heel", "BigToe", "Ankle"))
+        pos[:, kp.names.index(side + "SmallToe")] = small_toe(heel, tip, ankle, side)
+    return MarkerTrajectories(kp.names, pos, kp.rate_hz, kp.times)
+
+
 def placement_offsets(condition: str, subject_seed: int) -> np.ndarray:
     """``(19, 3)`` offsets of a placement condition for one bench subject."""
     from training.placement import load_placement, random_offsets
@@ -180,6 +198,8 @@ def placement(
                 placed_keypoints(static, offsets),
                 placed_keypoints(trial, offsets),
             )
+            if cond in DERIVED_TOE_PLACEMENTS:
+                static_kp, trial_kp = map(with_derived_small_toes, (static_kp, trial_kp))
             for name, enh in enhancers.items():
                 cdir = workdir / "placement" / cond / name / motion
                 rows[name][cond][motion] = _score(
@@ -269,7 +289,10 @@ def run(
         )
     result: dict = {"enhancers": {}, "reference": REFERENCE}
     for name, enh in enhancers.items():
-        result["enhancers"][name] = {"test_rmse_mm": heldout_rmse_mm(enh, ws, config.noise_mm)}  # type: ignore[arg-type]
+        result["enhancers"][name] = {
+            "features": enh.features,  # type: ignore[attr-defined]
+            "test_rmse_mm": heldout_rmse_mm(enh, ws, config.noise_mm),  # type: ignore[arg-type]
+        }
     if config.kinematics:
         with tempfile.TemporaryDirectory(prefix="markerflow-enh-") as tmp:
             rows = kinematics(config, enhancers, Path(workdir) if workdir else Path(tmp), progress)
@@ -290,6 +313,7 @@ def run(
         "test_windows": int(ws.n_windows),
         "test_set": "preset small, split test",
         "placements": list(config.placements),
+        "derived_small_toes": [p for p in config.placements if p in DERIVED_TOE_PLACEMENTS],
         "placement_shift_m": list(SHIFT_RANGE_M),
         "seconds": time.perf_counter() - t0,
     }
@@ -307,6 +331,8 @@ def markdown_table(result: dict) -> str:
     lines = [head, "|" + "---|" * (2 + 2 * len(groups))]
     for name, e in result["enhancers"].items():
         mark = " (reference)" if name == result["reference"] else ""
+        if e.get("features", DEFAULT_FEATURES) != DEFAULT_FEATURES:
+            mark += f" ({e['features']})"
         rmse = e["test_rmse_mm"]
         row = f"| {name}{mark} | {rmse['body']:.1f} / {rmse['arm']:.1f} |"
         for g in groups:

@@ -198,6 +198,21 @@ def decode_landmarks(
     return np.concatenate([xy, lm[..., 2:3], conf[..., None]], axis=-1)
 
 
+def small_toe(heel: np.ndarray, tip: np.ndarray, ankle: np.ndarray, side: str) -> np.ndarray:
+    """``(..., 3)`` heel, foot index and ankle of the ``side`` ("R"/"L") foot -> ``(..., 3)``
+    its small toe by :data:`SMALL_TOE_RULE`, in any right-handed frame (image x, y, z or a
+    Y-up world in metres alike)."""
+    sign = 1.0 if side == "R" else -1.0
+    axis = tip - heel
+    length = np.linalg.norm(axis, axis=-1, keepdims=True)
+    d = axis / np.maximum(length, 1e-9)
+    # d x (ankle - heel) points to the right of the foot: lateral for the right foot.
+    n = np.cross(axis, ankle - heel)
+    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
+    up = np.cross(n, d)
+    return tip + length * (SMALL_TOE_ALONG * d + sign * SMALL_TOE_LATERAL * n + SMALL_TOE_UP * up)
+
+
 def derive_small_toes(landmarks: np.ndarray) -> np.ndarray:
     """``(..., 39 or 33, 4)`` x, y, z, conf -> ``(..., 2, 3)`` x, y, conf of R and L small toe.
 
@@ -206,21 +221,13 @@ def derive_small_toes(landmarks: np.ndarray) -> np.ndarray:
     from the camera works as well as the model's world frame.
     """
     out = []
-    for side, sign in (("R", 1.0), ("L", -1.0)):
+    for side in "RL":
         heel, tip = landmarks[..., _HEEL[side], :3], landmarks[..., _FOOT_INDEX[side], :3]
         ankle = landmarks[..., _ANKLE[side], :3]
-        axis = tip - heel
-        length = np.linalg.norm(axis, axis=-1, keepdims=True)
-        d = axis / np.maximum(length, 1e-9)
-        # d x (ankle - heel) points to the right of the foot: lateral for the right foot.
-        n = np.cross(axis, ankle - heel)
-        n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
-        up = np.cross(n, d)
-        toe = tip + length * (
-            SMALL_TOE_ALONG * d + sign * SMALL_TOE_LATERAL * n + SMALL_TOE_UP * up
-        )
+        toe = small_toe(heel, tip, ankle, side)
+        length = np.linalg.norm(tip - heel, axis=-1)
         conf = np.minimum.reduce([landmarks[..., i[side], 3] for i in (_HEEL, _FOOT_INDEX, _ANKLE)])
-        degenerate = (length[..., 0] < 1e-6) | ~np.isfinite(toe).all(axis=-1)
+        degenerate = (length < 1e-6) | ~np.isfinite(toe).all(axis=-1)
         xy = np.where(degenerate[..., None], np.nan, toe[..., :2])
         out.append(np.concatenate([xy, np.where(degenerate, 0.0, conf)[..., None]], axis=-1))
     return np.stack(out, axis=-2)
