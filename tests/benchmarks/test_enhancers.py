@@ -13,6 +13,7 @@ from benchmarks.enhancers import (
     placement_offsets,
     run,
     summarize,
+    with_derived_small_toes,
     write_json,
 )
 from pipeline.markers import KEYPOINTS, ROOT
@@ -81,3 +82,21 @@ def test_shifted_placement_is_per_subject_and_reproducible() -> None:
     np.testing.assert_array_equal(a, placement_offsets("shifted", 7))
     assert np.abs(a - b).max() > 1e-3
     assert placement_offsets("v03_fitted", 7).shape == (19, 3)
+
+
+def test_blazepose_small_toes_are_derived_from_the_placed_foot() -> None:
+    """SMALL_TOE_RULE in 3D: on our own keypoints it lands within a few mm of the true small
+    toe; on BlazePose's placement (its foot index 2.9 cm behind our big toe) it moves with
+    the foot index, as in a real BlazePose run. Nothing else changes."""
+    trial = synthesize_trial("walk", 1_000_000, noise_mm=0.0, duration_s=1.0)
+    clean = trial.keypoints_clean
+    toes = [KEYPOINTS.index(n) for n in ("RSmallToe", "LSmallToe")]
+    derived = with_derived_small_toes(clean).positions
+    err_mm = 1e3 * np.linalg.norm(derived[:, toes] - clean.positions[:, toes], axis=2)
+    assert err_mm.max() < 5.0
+    others = [i for i in range(len(KEYPOINTS)) if i not in toes]
+    np.testing.assert_array_equal(derived[:, others], clean.positions[:, others])
+    placed = placed_keypoints(trial, placement_offsets("blazepose", trial.subject.seed))
+    moved = with_derived_small_toes(placed).positions
+    off_mm = 1e3 * np.linalg.norm(moved[:, toes] - clean.positions[:, toes], axis=2)
+    assert 15.0 < off_mm.mean() < 40.0
