@@ -111,18 +111,23 @@ class ViewAgreementConfig:
 # Marker enhancement (pipeline.enhancer).
 
 #: The default enhancer per 2D pose layout, chosen by measurement: the one that wins on real
-#: detectors' keypoints and on `markerflow bench enhancers` together. markerflow-lstm wins the
-#: synthetic benchmark but lost on a real recording's OpenPose keypoints (12.5° from Pose2Sim's
-#: joint angles against v0.3's 8.9°; issue 12), so v0.3 stays the default for every layout
-#: it covers until ours wins there. (Ours wins bench enhancers' placement condition too, so
-#: placement alone does not explain the real-data loss.) COCO-17 has no feet: no enhancer
-#: covers it, and enhancing it fails with a message.
+#: detectors' keypoints and on `markerflow bench enhancers` together, among those whose
+#: keypoints (their feature set: pipeline.markers.FEATURE_SETS) the layout detects or derives.
+#: markerflow-lstm wins the synthetic benchmark but lost on a real recording's OpenPose
+#: keypoints (12.5° from Pose2Sim's joint angles against v0.3's 8.9°; issue 12), so v0.3 stays
+#: the default for every layout it covers until ours wins there. (Ours wins bench enhancers'
+#: placement condition too, so placement alone does not explain the real-data loss.) COCO-17
+#: has no feet: no enhancer covers it, and enhancing it fails with a message.
 DEFAULT_ENHANCERS: Final[dict[str, str]] = {
     "body-25": "opencap-v0.3",
     "halpe-26": "opencap-v0.3",
     "coco-wholebody-133": "opencap-v0.3",
     "body-25b": "opencap-v0.3",
-    "blazepose-33": "opencap-v0.3",  # small toes derived (pipeline.pose.blazepose_decoding)
+    # Small toes derived (pipeline.pose.blazepose_decoding). markerflow-lstm-blazepose, which
+    # needs none (body-13-no-small-toe), agrees best across the real sample's camera pairs
+    # (7.0 vs 7.7 deg) but loses the synthetic benchmark's blazepose placement to
+    # markerflow-lstm on derived toes (5.2 vs 4.4 deg), so it is not the winner of both.
+    "blazepose-33": "opencap-v0.3",
 }
 
 
