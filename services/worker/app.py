@@ -13,7 +13,8 @@ Environment (besides the `MARKERFLOW_*` of services.settings):
 - `MARKERFLOW_WORKER_STATIC_WAIT_S` / `MARKERFLOW_WORKER_STATIC_WAIT_TRIES`: a dynamic trial's
   IK whose static trial is still being processed checks again this often, this many times.
 - `MARKERFLOW_WORKER_SQLITE_POLLING_INTERVAL_S`: how often an idle worker polls the SQLite
-  broker when nothing wakes it (default 2; senders wake it, see services.worker.wakeup).
+  broker when nothing wakes it (default 2, also the most Celery waits; senders and the
+  worker's own acks wake it, see services.worker.wakeup).
 """
 
 from __future__ import annotations
@@ -44,9 +45,10 @@ class WorkerSettings(BaseSettings):
     visibility_timeout_s: PositiveInt | None = None
     static_wait_s: PositiveInt = 15
     static_wait_tries: PositiveInt = 480
-    #: How often an idle worker asks the SQLite broker for work when no sender woke it
-    #: (services.worker.wakeup; Redis pushes instead). Polling alone at 0.5 s cost about 1 s
-    #: of queue overhead per trial (5 steps, each picked up late).
+    #: How often an idle worker asks the SQLite broker for work when nothing woke it
+    #: (services.worker.wakeup: a sender's put, or the worker's own ack; Redis pushes
+    #: instead). Celery's worker loop asks at least every 2 s, whatever this says. Polling
+    #: alone at 0.5 s cost about 1 s of queue overhead per trial (5 steps, each picked up late).
     sqlite_polling_interval_s: PositiveFloat = 2.0
 
     @property

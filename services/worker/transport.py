@@ -43,6 +43,8 @@ from services.worker.wakeup import Waiter, notify, wake_dir
 log = logging.getLogger(__name__)
 
 DEFAULT_VISIBILITY_TIMEOUT_S = 3600
+#: Marks the log line of a message found by polling (tests look for it).
+POLLED = "broker poll"
 # kombu's own options, which the stock transport strips before create_engine(**options).
 _NOT_ENGINE_OPTIONS = (
     "queue_tablename",
@@ -60,14 +62,18 @@ _NOT_ENGINE_OPTIONS = (
 
 
 class QoS(virtual.QoS):
+    # Each frees a prefetch slot: the consumer, maybe waiting on its socket because it was
+    # full when the next task's wake-up came, looks again now (see services.worker.wakeup).
     def ack(self, delivery_tag: str) -> None:
         self.channel.delete_delivered(delivery_tag)
         super().ack(delivery_tag)
+        self.channel.connection.poke_consumer()
 
     def reject(self, delivery_tag: str, requeue: bool = False) -> None:
         if not requeue:
             self.channel.delete_delivered(delivery_tag)
         super().reject(delivery_tag, requeue=requeue)  # requeue -> Channel._restore
+        self.channel.connection.poke_consumer()
 
 
 class Channel(sqla.Channel):
@@ -182,10 +188,16 @@ class Transport(sqla.Transport):
         self.wake_dir = wake_dir(client.hostname) if client.hostname else None
         self._waiter: Waiter | None = None
         self._waiter_pid = 0
+        #: the consumer's last wait ended on its timeout, not on a wake-up
+        self._timed_out = False
 
     def drain_events(self, connection: Any, timeout: float | None = None) -> None:
         """kombu's loop, except that an empty poll waits for a wake-up (or the polling
-        interval, as a fallback) instead of sleeping the whole interval."""
+        interval, as a fallback) instead of sleeping the whole interval. (Celery's worker
+        calls it with a 2 s timeout, so it polls at least that often whatever the interval.)
+
+        A message taken after a wait that timed out, with no wake-up pending for it, was
+        found by polling: logged, since each one means a step waited for the poll."""
         if self.wake_dir is None:
             super().drain_events(connection, timeout)
             return
@@ -195,13 +207,24 @@ class Transport(sqla.Transport):
         while True:
             try:
                 self.cycle.get(self._deliver, timeout=timeout)
-                return
             except Empty:
                 left = None if timeout is None else timeout - (time.monotonic() - start)
                 if left is not None and left <= 0:
                     raise TimeoutError() from None
                 wait = self.polling_interval or 1.0
-                self._waiter.wait(wait if left is None else min(wait, left))
+                self._timed_out = not self._waiter.wait(wait if left is None else min(wait, left))
+                continue
+            # The wake-up of a put (or an ack) races the poll that found it: it is pending now.
+            if self._timed_out and not self._waiter.wait(0.0):
+                log.info("%s: took a message no wake-up announced (found by polling)", POLLED)
+            self._timed_out = False
+            return
+
+    def poke_consumer(self) -> None:
+        """Wake this process's waiting consumer, from any thread."""
+        waiter = self._waiter
+        if waiter is not None and self._waiter_pid == os.getpid():
+            waiter.poke()
 
     def close_connection(self, connection: Any) -> None:
         if self._waiter is not None and self._waiter_pid == os.getpid():

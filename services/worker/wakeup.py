@@ -9,6 +9,12 @@ interval remains only as a fallback (a redelivered message, a socket path too lo
 
 A datagram sent between a worker's look at the queues and its wait stays in the socket's
 buffer, so no wake-up is lost. Sockets of dead workers refuse datagrams and are removed.
+
+A put is not the only moment a worker can take work: with `worker_prefetch_multiplier=1` a
+worker that still holds an unacked task may not take another, so the put's wake-up finds it
+full and it waits again. Its own ack frees the slot (on another thread, in a prefork pool's
+result handler), so the ack pokes the worker's socket too (:meth:`Waiter.poke`); otherwise
+each step of a chain would wait a whole polling interval after the one before it.
 """
 
 from __future__ import annotations
@@ -71,15 +77,35 @@ class Waiter:
     def __init__(self, folder: Path) -> None:
         self.path: Path | None = None
         self._sock: socket.socket | None = None
+        # Pokes come from other threads of this process (an ack); they send on a socket of theirs.
+        self._poker = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self._poker.setblocking(False)
         path = folder / f"{os.getpid()}-{uuid.uuid4().hex[:8]}.sock"
         if len(os.fsencode(path)) > _MAX_PATH:
             log.warning("broker wake-up socket path too long (%s); polling instead", path)
+            # Senders cannot reach it, but this process's pokes still can.
+            self._poker.close()
+            self._sock, self._poker = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+            self._sock.setblocking(False)
+            self._poker.setblocking(False)
             return
         folder.mkdir(parents=True, exist_ok=True)
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         sock.setblocking(False)
         sock.bind(str(path))
         self._sock, self.path = sock, path
+
+    def poke(self) -> None:
+        """Wake this waiter from any thread of its process (it has room for work again)."""
+        try:
+            if self.path is None:
+                self._poker.send(b"p")
+            else:
+                self._poker.sendto(b"p", str(self.path))
+        except BlockingIOError:
+            pass  # its buffer holds wake-ups already
+        except OSError as exc:  # closed meanwhile: nobody waits any more
+            log.debug("could not poke %s: %s", self.path, exc)
 
     def wait(self, timeout_s: float) -> bool:
         """True if woken; drains every pending wake-up."""
@@ -100,6 +126,7 @@ class Waiter:
                 raise
 
     def close(self) -> None:
+        self._poker.close()
         if self._sock is not None:
             self._sock.close()
             self._sock = None

@@ -99,8 +99,10 @@ def make_stack(
     return settings, LocalArtifactStore.from_settings(settings)
 
 
-def start_stack(settings: Settings, store: LocalArtifactStore, tmp: Path) -> Stack:
-    worker = WorkerProcess(settings, log_path=tmp / "worker.log", env=WORKER_ENV).start()
+def start_stack(
+    settings: Settings, store: LocalArtifactStore, tmp: Path, env: dict[str, str] | None = None
+) -> Stack:
+    worker = WorkerProcess(settings, log_path=tmp / "worker.log", env=env or WORKER_ENV).start()
     worker.wait_ready()
     return Stack(settings, store, CeleryDispatcher(settings=settings), worker, tmp)
 

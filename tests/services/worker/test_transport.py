@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing
 import sqlite3
+import threading
 import time
 from pathlib import Path
 
@@ -113,3 +114,19 @@ def test_a_dead_workers_socket_is_dropped(tmp_path: Path) -> None:
     alive.close()
     assert wake_dir("sqlite:////data/broker.db") == Path("/data/broker.db.wake")
     assert wake_dir("postgresql://u@h/db") is None
+
+
+def test_a_waiter_is_poked_from_another_thread_also_where_senders_cannot_reach_it(
+    tmp_path: Path,
+) -> None:
+    # An ack (on the pool's result thread) pokes the consumer it freed a prefetch slot for.
+    too_long = tmp_path / ("x" * 120)  # no Unix socket path that long: senders cannot wake it
+    for folder in (tmp_path / "broker.db.wake", too_long):
+        waiter = Waiter(folder)
+        assert waiter.wait(0.0) is False
+        poker = threading.Thread(target=waiter.poke)
+        poker.start()
+        poker.join()
+        assert waiter.wait(60.0) is True and waiter.wait(0.0) is False
+        waiter.close()
+    assert not too_long.exists()  # it never made the folder it could not use
