@@ -17,6 +17,7 @@ import types
 import typing
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
+from functools import cache
 from typing import Any, Literal, NamedTuple, get_args, get_origin, get_type_hints
 
 from pipeline.errors import ConfigError, PipelineError
@@ -163,9 +164,16 @@ class FieldSpec(NamedTuple):
     limits: Limits
 
 
+@cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    # Resolving the string annotations compiles each one: once per class, not per config read
+    # (every task reads its run's config back).
+    return get_type_hints(cls)
+
+
 def field_specs(cls: type, prefix: str = "") -> Iterator[FieldSpec]:
     """The stored fields of ``cls`` (a config dataclass), in order."""
-    hints = get_type_hints(cls)
+    hints = _type_hints(cls)
     for f in fields(cls):
         if not f.metadata.get("stored", True):
             continue
