@@ -23,7 +23,7 @@ def create_production_app() -> FastAPI:
     from services.worker.celery_dispatcher import CeleryDispatcher
 
     settings = get_settings()
-    return create_app(settings, dispatcher=CeleryDispatcher(settings=settings))
+    return create_app(settings, dispatcher=CeleryDispatcher(settings=settings), warm=True)
 
 
 def serve(host: str, port: int, settings: Settings | None = None) -> None:
@@ -50,6 +50,7 @@ def serve(host: str, port: int, settings: Settings | None = None) -> None:
             settings,
             dispatcher=CeleryDispatcher(settings=settings),
             health_probe=QueueProbe(settings, supervisor=supervisor),
+            warm=True,
         )
         uvicorn.run(app, host=host, port=port)
     finally:

@@ -27,6 +27,16 @@ class Dispatcher(Protocol):
         ...
 
 
+@runtime_checkable
+class Warmable(Protocol):
+    """A dispatcher (or probe) with work to do before its first call: imports, connections."""
+
+    def warm(self) -> None:
+        """Do it now (the API calls this at startup, so no user's request pays for it). Must
+        not raise for a queue that is down: its first real call reports that."""
+        ...
+
+
 class UnconfiguredDispatcher:
     """The default until a real queue is plugged in: refuses every run, saying why."""
 

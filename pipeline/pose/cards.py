@@ -20,8 +20,6 @@ from typing import Any, Final, Literal, TypeVar
 from models.registry import assets_root, sha256_of
 from pipeline.errors import PoseModelError
 from pipeline.pose.layouts import get_layout
-from pipeline.pose.onnx_sessions import inspect_session
-from pipeline.pose.signatures import check_detector_signature, check_pose_signature
 
 #: "blazepose": MediaPipe's BlazePose landmark model (regressed landmarks, a heatmap and a
 #: presence flag; see pipeline.pose.blazepose), run with its own person detector.
@@ -170,6 +168,9 @@ def add_pose_model(
     Raises :class:`PoseModelError` when the ONNX inputs/outputs disagree with ``layout``,
     ``input_size`` or ``output`` (e.g. SimCC outputs declared as heatmaps).
     """
+    from pipeline.pose.onnx_sessions import inspect_session  # onnxruntime: only to register
+    from pipeline.pose.signatures import check_pose_signature
+
     _checked_name(name, version)
     lay = get_layout(layout)
     onnx_path = Path(onnx_path)
@@ -207,6 +208,9 @@ def add_detector_model(
     force: bool = False,
 ) -> DetectorCard:
     """Register a person-detector ONNX model (boxes and scores out, see :class:`DetectorCard`)."""
+    from pipeline.pose.onnx_sessions import inspect_session  # onnxruntime: only to register
+    from pipeline.pose.signatures import check_detector_signature
+
     _checked_name(name, version)
     if not 0.0 <= score_threshold < 1.0:
         raise PoseModelError(f"score threshold {score_threshold} must be in [0, 1)")

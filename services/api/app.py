@@ -1,6 +1,7 @@
 """The FastAPI application. `create_app()` touches neither the database nor the disk:
 migrations run as a separate pre-start step (`services.db.migrate.upgrade_head`), and the
-lifespan only creates the data directories.
+lifespan only creates the data directories (and, with `warm`, builds the routes and connects
+the queue: `warm_up`).
 
 Run it with e.g. `uvicorn --factory services.api.app:create_app`.
 """
@@ -35,7 +36,13 @@ from services.api.routes import (
 )
 from services.api.security_headers import SecurityHeaders
 from services.dashboard.mount import STATIC_DIR, mount_dashboard
-from services.queue_contract import Dispatcher, HealthProbe, NoProbe, UnconfiguredDispatcher
+from services.queue_contract import (
+    Dispatcher,
+    HealthProbe,
+    NoProbe,
+    UnconfiguredDispatcher,
+    Warmable,
+)
 from services.settings import Settings, get_settings
 from services.storage import ArtifactStore, LocalArtifactStore
 
@@ -57,6 +64,16 @@ def api_router() -> APIRouter:
     return router
 
 
+def warm_up(app: FastAPI) -> None:
+    """What the first requests would otherwise pay (about 1 s on a small machine): FastAPI
+    builds each route's handler (dependencies, response models) on the route's first
+    request, and the dispatcher loads Celery's backend and connects on its first send."""
+    app.openapi()  # walks every route, building and caching each handler on the way
+    for part in (app.state.dispatcher, app.state.health_probe):
+        if isinstance(part, Warmable):
+            part.warm()
+
+
 def create_app(
     settings: Settings | None = None,
     *,
@@ -64,17 +81,22 @@ def create_app(
     dispatcher: Dispatcher | None = None,
     dashboard_dir: Path | None = None,
     health_probe: HealthProbe | None = None,
+    warm: bool = False,
 ) -> FastAPI:
     """The app for `settings` (default: `get_settings()`), storing files in `store` (default:
     a LocalArtifactStore at settings.artifacts_dir), queueing runs with `dispatcher`
     (default: one that refuses with 503 until a queue is plugged in) and reporting the
-    queue's health from `health_probe` (default: not watched)."""
+    queue's health from `health_probe` (default: not watched). `warm`: pay the first
+    requests' costs at startup (`warm_up`; the deployed app does, tests that make an app each
+    need not)."""
     settings = settings or get_settings()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.ensure_dirs()
         set_thread_limit()
+        if warm:
+            warm_up(app)
         yield
 
     app = FastAPI(

@@ -19,7 +19,8 @@ from sqlalchemy.orm import Session
 
 from models.registry import load_registry
 from pipeline.config import CameraSelection, RunConfig, select_cameras
-from pipeline.errors import ConfigError
+from pipeline.errors import ConfigError, PoseModelError
+from pipeline.pose.cards import get_pose_model, list_pose_models
 from services.api.calibration_check import camera_names
 from services.api.errors import ApiError
 from services.api.schemas.runs import RunOverrides
@@ -95,8 +96,6 @@ def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 def check_pose(name: str, field: str = "pose") -> str:
     """'auto', 'stub' or a registered pose model; 422 listing the registered ones otherwise."""
-    from pipeline.pose.cards import list_pose_models
-
     known = sorted({card.name for card in list_pose_models()})
     if name in ("auto", "stub") or name in known:
         return name
@@ -111,9 +110,6 @@ def check_pose(name: str, field: str = "pose") -> str:
 def require_models(db: Session, trial: Trial, settings: dict[str, Any]) -> None:
     """422 naming the fetch command when the run's enhancer, or (for a trial with videos) its
     pose model, is not installed on this server: refused now rather than failed later."""
-    from pipeline.errors import PoseModelError
-    from pipeline.pose.cards import get_pose_model
-
     enhancer = load_registry().get(settings["enhancer"]["model"], "enhancer")
     if not enhancer.installed():
         raise ApiError(

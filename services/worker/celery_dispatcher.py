@@ -52,6 +52,18 @@ class CeleryDispatcher:
         self.settings = settings or get_settings()
         self.app = app or create_celery(self.settings, send_only=True)
 
+    def warm(self) -> None:
+        """Load the result backend and the event dispatcher (Celery imports both on the first
+        send) and connect to the broker, so the first run's POST does not wait for them."""
+        self.app.backend  # noqa: B018 (a lazy property: reading it loads the backend)
+        self.app.events.Dispatcher  # noqa: B018 (the same, for the task-sent events)
+        try:
+            with self.app.producer_or_acquire() as producer:
+                producer.connection.ensure_connection(max_retries=0)  # one try; no wait
+        except PUBLISH_ERRORS as exc:
+            broker = maybe_sanitize_url(self.app.conf.broker_url)
+            log.warning("the task queue at %s is not reachable yet: %s", broker, exc)
+
     def enqueue_run(self, run_id: int) -> str:
         return self.enqueue_runs([run_id])[run_id]
 
