@@ -22,9 +22,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from celery import Task, shared_task
+from celery import Task, current_app, shared_task
 from celery.exceptions import SoftTimeLimitExceeded, TimeLimitExceeded
-from celery.signals import worker_process_init
+from celery.signals import worker_init, worker_process_init
 from kombu.exceptions import OperationalError as KombuOperationalError
 from sqlalchemy.exc import OperationalError, SQLAlchemyError
 
@@ -37,7 +37,7 @@ from services.db.tables import Run
 from services.path_redaction import redact_paths, redact_tree
 from services.settings import get_settings
 from services.storage import LocalArtifactStore
-from services.worker import records
+from services.worker import records, warmup
 from services.worker.app import THREAD_ENV, get_worker_settings
 from services.worker.context import RunContext, load_run_context
 from services.worker.queues import STEP_OF, STEPS_OF, TIME_LIMITS, TaskName
@@ -66,18 +66,26 @@ def _transient_errors() -> tuple[type[BaseException], ...]:
 TRANSIENT_ERRORS = _transient_errors()
 
 
+@worker_init.connect
+def prepare_worker(**_: Any) -> None:
+    """In the main process, before the pool forks (services.worker.warmup)."""
+    warmup.prepare_parent()
+
+
 @worker_process_init.connect
-def limit_threads(**_: Any) -> None:
+def init_process(**_: Any) -> None:
     """One thread per worker process for BLAS/OpenMP, OpenCV and (via EnhancerConfig and the
     pose sessions, whose default is 1) onnxruntime: concurrency comes from processes, and N
-    processes x all cores each would oversubscribe the machine. Also drop any database
-    connection inherited from the parent through fork."""
+    processes x all cores each would oversubscribe the machine. Then drop any database
+    connection inherited from the parent through fork, and open this process's own
+    connections before its first task needs them (services.worker.warmup)."""
     for var in THREAD_ENV:
         os.environ[var] = "1"
     import cv2
 
     cv2.setNumThreads(1)
     dispose_engines()
+    warmup.warm_child(current_app)
 
 
 def failure_message(name: TaskName, exc: BaseException) -> str:
