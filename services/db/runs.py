@@ -164,11 +164,33 @@ def update_step(
     error_type: str | None = None,
     error_message: str | None = None,
 ) -> RunStep:
-    """Record a step's progress. Entering `running` counts an attempt and clears old errors;
-    `done` sets progress to 100."""
+    """Record a step's progress (see `set_step`), finding it by run and name."""
     step = get_step(db, run_id=run_id, name=name)
     if step is None:
         raise NotFoundError("step", f"{run_id}/{name.value}")
+    set_step(
+        step,
+        status,
+        progress_pct=progress_pct,
+        seconds=seconds,
+        error_type=error_type,
+        error_message=error_message,
+    )
+    db.flush()
+    return step
+
+
+def set_step(
+    step: RunStep,
+    status: StepStatus,
+    *,
+    progress_pct: float | None = None,
+    seconds: float | None = None,
+    error_type: str | None = None,
+    error_message: str | None = None,
+) -> RunStep:
+    """Record a step's progress on a loaded step (the caller flushes). Entering `running`
+    counts an attempt and clears old errors; `done` sets progress to 100."""
     if progress_pct is not None and not (math.isfinite(progress_pct) and 0 <= progress_pct <= 100):
         raise FieldValidationError("progress_pct", f"must be 0-100, got {progress_pct}")
     if seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
@@ -189,7 +211,6 @@ def update_step(
     if status == StepStatus.FAILED:
         step.error_type = error_type
         step.error_message = error_message
-    db.flush()
     return step
 
 

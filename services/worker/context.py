@@ -74,9 +74,13 @@ def load_run_context(db: DbSession, store: ArtifactStore, run_id: int) -> RunCon
     run = db.get(Run, run_id)
     if run is None:
         raise NotFoundError("run", run_id)
-    trial = db.get_one(Trial, run.trial_id)
-    capture = db.get_one(CaptureSession, trial.session_id)
-    subject = db.get_one(Subject, capture.subject_id)
+    # One query for the three rows every task needs (each task reads them anew).
+    trial, capture, subject = db.execute(
+        select(Trial, CaptureSession, Subject)
+        .join(CaptureSession, CaptureSession.id == Trial.session_id)
+        .join(Subject, Subject.id == CaptureSession.subject_id)
+        .where(Trial.id == run.trial_id)
+    ).one()
     if not capture.calibration:
         raise PipelineError(
             f"session {capture.id} has no calibration; upload one before processing"

@@ -2,7 +2,9 @@
 artifacts, so that running a step twice leaves the same rows as running it once.
 
 Each function works in the caller's transaction and only flushes; the tasks keep those
-transactions short, and none is open while a step computes.
+transactions short, and none is open while a step computes. Within a transaction the run, its trial
+and its steps are read once (`held_run`) and changed in place, rather than queried again by
+id or name for every read and every change.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from sqlalchemy import select
+from sqlalchemy.exc import NoResultFound
 from sqlalchemy.orm import Session as DbSession
+from sqlalchemy.orm import joinedload, selectinload
 
 from pipeline.errors import FilteringError, PipelineError, SyncError
 from pipeline.io.atomic import write_json_atomic
@@ -32,6 +36,7 @@ from services.storage import ArtifactStore, StoredObject, artifact_key
 from services.worker.context import RunContext
 
 FINISHED_RUN = frozenset({RunStatus.DONE, RunStatus.FAILED})
+_HELD = "markerflow.held_runs"
 
 
 class StepNotReady(Exception):
@@ -103,13 +108,36 @@ def write_json(path: Path, data: dict[str, Any]) -> Path:
 # --- reading ------------------------------------------------------------------------------
 
 
+def held_run(db: DbSession, run_id: int) -> Run | None:
+    """The run with its trial and steps, loaded on the first call in a transaction and held
+    for the rest of it. (A session keeps only weak references to rows it has not changed:
+    unheld, the run and its steps were queried again by every function here.)"""
+    held: dict[int, Run | None] = db.info.setdefault(_HELD, {})
+    if run_id not in held:
+        held[run_id] = db.scalar(
+            select(Run)
+            .where(Run.id == run_id)
+            .options(joinedload(Run.trial), selectinload(Run.steps))
+        )
+    return held[run_id]
+
+
+def require_run(db: DbSession, run_id: int) -> Run:
+    """`held_run`, for a run that must exist (NoResultFound otherwise)."""
+    run = held_run(db, run_id)
+    if run is None:
+        raise NoResultFound(f"run {run_id} is gone")
+    return run
+
+
 def run_is_finished(db: DbSession, run_id: int) -> bool:
     """True if the run is gone, done or failed: a task for it has nothing to do."""
-    run = db.get(Run, run_id)
+    run = held_run(db, run_id)
     return run is None or run.status in FINISHED_RUN
 
 
-def outputs_exist(db: DbSession, store: ArtifactStore, run_id: int, outs: list[Output]) -> bool:
+def _present(db: DbSession, store: ArtifactStore, run_id: int, outs: list[Output]) -> list[bool]:
+    """For each output: registered, in the store and in the work folder (one query for all)."""
     keys = set(
         db.scalars(
             select(Artifact.storage_key).where(
@@ -117,20 +145,30 @@ def outputs_exist(db: DbSession, store: ArtifactStore, run_id: int, outs: list[O
             )
         )
     )
-    return all(o.key in keys and store.exists(o.key) and o.path.is_file() for o in outs)
+    return [o.key in keys and store.exists(o.key) and o.path.is_file() for o in outs]
+
+
+def outputs_exist(db: DbSession, store: ArtifactStore, run_id: int, outs: list[Output]) -> bool:
+    return all(_present(db, store, run_id, outs))
+
+
+def _steps(db: DbSession, run_id: int) -> dict[StepName, RunStep]:
+    """The run's steps by name."""
+    run = held_run(db, run_id)
+    return {} if run is None else {s.name: s for s in run.steps}
+
+
+def _step(db: DbSession, run_id: int, name: StepName) -> RunStep | None:
+    return _steps(db, run_id).get(name)
 
 
 def steps_done(db: DbSession, run_id: int, names: tuple[StepName, ...]) -> bool:
-    status = {s.name: s.status for s in db.scalars(select(RunStep).where(RunStep.run_id == run_id))}
+    status = {name: s.status for name, s in _steps(db, run_id).items()}
     # A run made without some step (create_run(steps=...)) has nothing to wait for there.
     return all(status.get(n, StepStatus.DONE) == StepStatus.DONE for n in names)
 
 
 # --- writing ------------------------------------------------------------------------------
-
-
-def _step(db: DbSession, run_id: int, name: StepName) -> RunStep | None:
-    return runs.get_step(db, run_id=run_id, name=name)
 
 
 def begin(
@@ -145,26 +183,27 @@ def begin(
     attempt each, also when a redelivered task finds a step still marked running; for the
     pose step, shared by the cameras' tasks, only if this camera's task began before:
     `redelivered`)."""
-    run = db.get_one(Run, run_id)
+    run = require_run(db, run_id)
     runs.start_run(db, run, worker=worker)
-    trial = db.get_one(Trial, run.trial_id)
+    trial = run.trial
     if trial.current_run_id == run.id and trial.status != TrialStatus.PROCESSING:
         capture.set_trial_status(db, trial, TrialStatus.PROCESSING)
+    steps = _steps(db, run_id)
     for name in names:
-        step = _step(db, run_id, name)
+        step = steps.get(name)
         if step is None or step.status == StepStatus.DONE:
             continue
-        # Entering "running" counts an attempt (runs.update_step); a step still running counts
+        # Entering "running" counts an attempt (runs.set_step); a step still running counts
         # one here when this is a redelivery (the pose step: when this camera's task began).
         again = step.status == StepStatus.RUNNING and (name != StepName.POSE or redelivered)
-        runs.update_step(db, run_id=run_id, name=name, status=StepStatus.RUNNING)
+        runs.set_step(step, StepStatus.RUNNING)
         if again:
             step.attempts += 1
     db.flush()
 
 
 def touch_worker(db: DbSession, run_id: int, *, worker: str) -> None:
-    run = db.get_one(Run, run_id)
+    run = require_run(db, run_id)
     if run.status not in FINISHED_RUN:
         runs.start_run(db, run, worker=worker)
 
@@ -187,22 +226,24 @@ def register(
 def finish_steps(
     db: DbSession, run_id: int, names: tuple[StepName, ...], seconds: float | None
 ) -> None:
+    steps = _steps(db, run_id)
     for i, name in enumerate(names):
-        if _step(db, run_id, name) is not None:
+        if name in steps:
             # Steps done together (sync, triangulation, filtering): the time goes to the main one.
             share = seconds if i == len(names) // 2 else 0.0
-            runs.update_step(db, run_id=run_id, name=name, status=StepStatus.DONE, seconds=share)
+            runs.set_step(steps[name], StepStatus.DONE, seconds=share)
+    db.flush()
 
 
 def finish_run_done(db: DbSession, run_id: int, applicable: tuple[StepName, ...]) -> None:
     """The run and (if current) its trial done. A step that does not apply to the trial's kind
     (IK of a static trial, scaling of a dynamic one) is marked done in 0 s."""
-    run = db.get_one(Run, run_id)
+    run = require_run(db, run_id)
     for step in run.steps:
         if step.name not in applicable and step.status != StepStatus.DONE:
-            runs.update_step(db, run_id=run_id, name=step.name, status=StepStatus.DONE, seconds=0.0)
+            runs.set_step(step, StepStatus.DONE, seconds=0.0)
     runs.finish_run(db, run)
-    trial = db.get_one(Trial, run.trial_id)
+    trial = run.trial
     if trial.current_run_id == run.id:
         capture.set_trial_status(db, trial, TrialStatus.DONE)
 
@@ -217,11 +258,13 @@ def record_pose_camera(
 ) -> None:
     """Register one camera's keypoints; the pose step is done once every camera's are in."""
     register(db, ctx.run_id, StepName.POSE, [(out, obj)])
-    # Row lock (PostgreSQL) so two cameras finishing at once both count each other.
+    # Row lock (PostgreSQL) so two cameras finishing at once both count each other; read
+    # afresh, even if this transaction had loaded the step before the lock.
     step = db.scalar(
         select(RunStep)
         .where(RunStep.run_id == ctx.run_id, RunStep.name == StepName.POSE)
         .with_for_update()
+        .execution_options(populate_existing=True)
     )
     if step is None:
         return
@@ -242,12 +285,12 @@ def pose_outputs(ctx: RunContext) -> list[Output]:
 def sync_pose_step(db: DbSession, store: ArtifactStore, ctx: RunContext) -> bool:
     """Set the pose step's progress from the cameras whose keypoints are in; True when all are."""
     outs = pose_outputs(ctx)
-    have = sum(outputs_exist(db, store, ctx.run_id, [o]) for o in outs)
+    have = sum(_present(db, store, ctx.run_id, outs))
     step = _step(db, ctx.run_id, StepName.POSE)
     complete = have == len(outs)
     if step is not None and step.status != StepStatus.DONE:
         if complete:
-            runs.update_step(db, run_id=ctx.run_id, name=StepName.POSE, status=StepStatus.DONE)
+            runs.set_step(step, StepStatus.DONE)
         elif step.status == StepStatus.RUNNING:
             step.progress_pct = 100.0 * have / len(outs)
     db.flush()
@@ -271,28 +314,22 @@ def record_failure(
     """Fail the step the error belongs to, the run and (if it is the current run) its trial.
     Earlier steps and their artifacts stay. A failed static run also fails the session's dynamic
     runs that are still only queued: their IK could not run without its model."""
-    run = db.get(Run, run_id)
+    run = held_run(db, run_id)
     if run is None or run.status in FINISHED_RUN:
         return
     error_type = type(exc).__name__
     culprit = failed_step(names, exc)
+    steps = _steps(db, run_id)
     for name in names:
-        step = _step(db, run_id, name)
+        step = steps.get(name)
         if step is None or step.status == StepStatus.DONE:
             continue
         if name == culprit:
-            runs.update_step(
-                db,
-                run_id=run_id,
-                name=name,
-                status=StepStatus.FAILED,
-                error_type=error_type,
-                error_message=message,
-            )
+            runs.set_step(step, StepStatus.FAILED, error_type=error_type, error_message=message)
         elif step.status == StepStatus.RUNNING:
-            runs.update_step(db, run_id=run_id, name=name, status=StepStatus.PENDING)
+            runs.set_step(step, StepStatus.PENDING)
     runs.finish_run(db, run, error_type=error_type, error_message=message)
-    trial = db.get_one(Trial, run.trial_id)
+    trial = run.trial
     if trial.current_run_id == run.id and trial.status in (
         TrialStatus.QUEUED,
         TrialStatus.PROCESSING,

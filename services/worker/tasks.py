@@ -33,7 +33,6 @@ from pipeline.errors import PipelineError
 from pipeline.steps import Step, StepInputs, by_name
 from services.db.engine import dispose_engines, session_scope
 from services.db.enums import ArtifactKind, StepName
-from services.db.tables import Run
 from services.path_redaction import redact_paths, redact_tree
 from services.settings import get_settings
 from services.storage import LocalArtifactStore
@@ -277,7 +276,7 @@ def finalize_run(task: Task, run_id: int) -> dict:
         if not records.steps_done(db, run_id, needed):
             raise StepNotReady(f"run {run_id}: not every step is done yet")
         records.touch_worker(db, run_id, worker=_worker_id(task))
-        run = db.get_one(Run, run_id)
+        run = records.require_run(db, run_id)
         seconds = {s.name.value: s.seconds for s in run.steps if s.name in needed}
         meta = {
             "pipeline_version": run.pipeline_version,
