@@ -28,18 +28,26 @@ def _roots(settings: Settings) -> list[tuple[str, str]]:
     return sorted(roots, key=lambda r: -len(r[0]))
 
 
-def redact_paths(text: str, settings: Settings) -> str:
-    for root, label in _roots(settings):
+def _redact(text: str, roots: list[tuple[str, str]]) -> str:
+    for root, label in roots:
         text = text.replace(root, label)
     return _ABSOLUTE.sub(lambda m: m.group(1) or "<path>", text)
 
 
+def redact_paths(text: str, settings: Settings) -> str:
+    return _redact(text, _roots(settings))
+
+
 def redact_tree(value: Any, settings: Settings) -> Any:
     """`value` (JSON-like) with every string redacted."""
+    return _redact_tree(value, _roots(settings))  # the roots resolved once, not per string
+
+
+def _redact_tree(value: Any, roots: list[tuple[str, str]]) -> Any:
     if isinstance(value, str):
-        return redact_paths(value, settings)
+        return _redact(value, roots)
     if isinstance(value, dict):
-        return {k: redact_tree(v, settings) for k, v in value.items()}
+        return {k: _redact_tree(v, roots) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [redact_tree(v, settings) for v in value]
+        return [_redact_tree(v, roots) for v in value]
     return value
