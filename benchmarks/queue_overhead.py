@@ -1,12 +1,14 @@
-"""Queue overhead per trial alone, against Redis or the embedded SQLite broker.
+"""Queue overhead per trial alone, against Redis, the embedded SQLite broker, or both.
 
-`bench service` measures it on the embedded broker among much else; this runs only that part
-(a scratch SQLite database, the API and one `celery worker --concurrency 1`, a static trial and
-then dynamic ones processed one at a time) on the broker given, and prints each trial's wall
-time from `POST /process` to the run's `finished_at`, its steps' seconds, and the difference.
+`bench service` measures it on the embedded broker among much else; this runs only that part,
+on a stack of its own per broker (a scratch SQLite database, the API and one `celery worker
+--concurrency 1`, a static trial and then dynamic ones processed one at a time), and reports
+each trial's wall time from `POST /process` to the run's `finished_at`, its steps' seconds, and
+the difference (`benchmarks.service_queue.measure_overhead`'s schema).
 
 Run: ``python -m benchmarks.queue_overhead [--redis redis://127.0.0.1:6379/11] [--trials 3]``
-(use a Redis database index nobody else uses: the worker's queues live there).
+(the SQLite broker; with ``--redis``, Redis instead; ``--both``: each in turn). Use a Redis
+database index nobody else uses: the worker's queues live there.
 """
 
 from __future__ import annotations
@@ -18,66 +20,129 @@ import secrets
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import httpx
 
 from benchmarks.service_queue import measure_overhead
-from benchmarks.service_stack import ServiceBenchConfig, seed_stack, start_api, start_worker
+from benchmarks.service_stack import (
+    Progress,
+    ServiceBenchConfig,
+    seed_stack,
+    start_api,
+    start_worker,
+)
+from services.processes import LoggedProcess
+
+EMBEDDED = "embedded"
+REDIS = "redis"
 
 
-def main() -> None:
+def redis_unreachable(url: str) -> str | None:
+    """Why Redis at `url` cannot be used, or None when it answers."""
+    try:
+        import redis
+    except ImportError:
+        return "the redis client is not installed"
+    try:
+        client = redis.Redis.from_url(url, socket_connect_timeout=2.0, socket_timeout=2.0)
+        client.ping()
+        client.close()
+    except redis.RedisError as exc:
+        return f"Redis at {url} does not answer: {exc}"
+    return None
+
+
+def _clean_env(settings: Any, extra: dict[str, str]) -> dict[str, str]:
+    from services.worker.embedded import worker_env
+
+    saved = dict(os.environ)
+    try:  # worker_env starts from os.environ: give it ours without MARKERFLOW_* leftovers
+        os.environ.clear()
+        os.environ.update({k: v for k, v in saved.items() if not k.startswith("MARKERFLOW_")})
+        return worker_env(settings, extra)
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
+def measure_broker(
+    redis_url: str | None, config: ServiceBenchConfig, progress: Progress | None = None
+) -> dict[str, Any]:
+    """The queue overhead of `config.overhead_trials` trials (the static one, then dynamic
+    ones) on a fresh stack whose broker and results are Redis at `redis_url`, or the embedded
+    SQLite ones when it is None. `measure_overhead`'s dict, plus `broker` and `load_avg` (the
+    machine's 1, 5 and 15 min load averages when it ended)."""
     from services.db.engine import dispose_engines
     from services.db.migrate import upgrade_head
     from services.settings import Settings
-    from services.worker.embedded import worker_env
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--redis", default=None, help="Redis URL; default: the SQLite broker")
-    parser.add_argument("--trials", type=int, default=3)
-    args = parser.parse_args()
+    say = progress or (lambda _msg: None)
     tmp = Path(tempfile.mkdtemp(prefix="markerflow-queue-overhead-"))
-    procs = []
+    procs: list[LoggedProcess] = []
     try:
         url = f"sqlite:///{tmp / 'data' / 'markerflow.db'}"
         secret = secrets.token_urlsafe(32)
         settings = Settings(
-            data_dir=tmp / "data", database_url=url, redis_url=args.redis, secret_key=secret
+            data_dir=tmp / "data", database_url=url, redis_url=redis_url, secret_key=secret
         )
         settings.ensure_dirs()
         upgrade_head(url)
-        config = ServiceBenchConfig(overhead_trials=args.trials, batch_trials=1, seed_sessions=0)
         seeded = seed_stack(url, settings, config, tmp)
         dispose_engines(url)
         extra = {
             "MARKERFLOW_SECRET_KEY": secret,
             "MARKERFLOW_DEFAULT_POSE": "stub",
             "MARKERFLOW_WORKER_STATIC_WAIT_S": "1",
+            **config.env,
         }
-        if args.redis:
-            extra["MARKERFLOW_REDIS_URL"] = args.redis
-        saved = dict(os.environ)
-        try:  # worker_env starts from os.environ: give it ours without MARKERFLOW_* leftovers
-            os.environ.clear()
-            os.environ.update({k: v for k, v in saved.items() if not k.startswith("MARKERFLOW_")})
-            env = worker_env(settings, extra)
-        finally:
-            os.environ.clear()
-            os.environ.update(saved)
+        if redis_url:
+            extra["MARKERFLOW_REDIS_URL"] = redis_url
+        env = _clean_env(settings, extra)
+        broker = REDIS if redis_url else EMBEDDED
+        say(f"queue overhead on the {broker} broker: starting the API and a worker")
         api, base = start_api(env, tmp)
         procs.append(api)
         worker = start_worker(settings, env, tmp, 1)
         procs.append(worker)
         headers = {"Authorization": f"Bearer {seeded.token}"}
+        trials = [seeded.static_trial, *seeded.dynamic_trials][: max(1, config.overhead_trials)]
+        say(f"queue overhead on the {broker} broker: {len(trials)} trial(s), one at a time")
         with httpx.Client(base_url=base, headers=headers, timeout=60.0) as client:
-            trials = [seeded.static_trial, *seeded.dynamic_trials][: args.trials]
             result = measure_overhead(client, trials, worker, config)
-        result["broker"] = "redis" if args.redis else "embedded SQLite"
-        result["load_avg"] = os.getloadavg()
-        print(json.dumps(result, indent=2))
+        result["broker"] = "redis" if redis_url else "embedded SQLite"
+        result["load_avg"] = list(os.getloadavg())
+        return result
     finally:
         for proc in reversed(procs):
             proc.stop()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def measure_brokers(
+    config: ServiceBenchConfig, redis_url: str | None, progress: Progress | None = None
+) -> dict[str, dict[str, Any]]:
+    """{"embedded": ..., "redis": ...}: `measure_broker` on each, one after the other. The
+    "redis" entry is {"skipped": why} when `redis_url` is None or Redis does not answer
+    there; use a database index nobody else uses."""
+    out: dict[str, dict[str, Any]] = {EMBEDDED: measure_broker(None, config, progress)}
+    why = "no Redis URL given" if redis_url is None else redis_unreachable(redis_url)
+    out[REDIS] = {"skipped": why} if why else measure_broker(redis_url, config, progress)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--redis", default=None, help="Redis URL; default: the SQLite broker")
+    parser.add_argument("--both", action="store_true", help="the SQLite broker, then --redis")
+    parser.add_argument("--trials", type=int, default=3)
+    args = parser.parse_args()
+    config = ServiceBenchConfig(overhead_trials=args.trials, batch_trials=1, seed_sessions=0)
+    if args.both:
+        result: dict[str, Any] = measure_brokers(config, args.redis)
+    else:
+        result = measure_broker(args.redis, config)
+    print(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

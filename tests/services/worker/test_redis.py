@@ -4,10 +4,8 @@ restarted while a run is in the middle of a step and others are queued behind it
 from __future__ import annotations
 
 import shutil
-import subprocess
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from sqlalchemy import select
@@ -15,7 +13,6 @@ from sqlalchemy import select
 from services.db.engine import session_scope
 from services.db.enums import RunStatus, StepName, StepStatus, TrialKind
 from services.db.tables import Run, RunStep, Trial
-from services.processes import free_port
 from tests.scratch_db import scratch_database
 from tests.services.worker import scene
 from tests.services.worker.conftest import (
@@ -26,63 +23,13 @@ from tests.services.worker.conftest import (
     wait_for,
     wait_runs,
 )
+from tests.services.worker.redis_server import RedisServer
 
 pytestmark = [
     pytest.mark.slow,
     pytest.mark.integration,
     pytest.mark.skipif(shutil.which("redis-server") is None, reason="needs redis-server"),
 ]
-
-
-class RedisServer:
-    """A redis-server whose queued messages survive a restart (append-only file)."""
-
-    def __init__(self, directory: Path) -> None:
-        self.directory = directory
-        self.port = free_port()
-        self.proc: subprocess.Popen[bytes] | None = None
-
-    @property
-    def url(self) -> str:
-        return f"redis://127.0.0.1:{self.port}/0"
-
-    def start(self) -> None:
-        self.proc = subprocess.Popen(
-            [
-                "redis-server",
-                "--port",
-                str(self.port),
-                "--bind",
-                "127.0.0.1",
-                "--dir",
-                str(self.directory),
-                "--appendonly",
-                "yes",
-                "--appendfsync",
-                "always",
-                "--save",
-                "",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        wait_for(self._pings, 10, "redis-server to answer")
-
-    def _pings(self) -> bool:
-        done = subprocess.run(
-            ["redis-cli", "-p", str(self.port), "ping"], capture_output=True, text=True
-        )
-        return done.stdout.strip() == "PONG"
-
-    def shutdown(self) -> None:
-        subprocess.run(["redis-cli", "-p", str(self.port), "shutdown"], capture_output=True)
-        assert self.proc is not None
-        self.proc.wait(timeout=10)
-
-    def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
-            self.proc.wait(timeout=10)
 
 
 @pytest.fixture(scope="module")
