@@ -33,6 +33,7 @@ SQLA_PREFIX = "sqla+"
 SAFE_SQLA_TRANSPORT = "services.worker.transport:Transport"
 SAFE_REDIS_TRANSPORT = "services.worker.transport:RedisTransport"
 SEND_ONLY_REDIS_BACKEND = "services.worker.results:SendOnlyRedisBackend"
+SQLITE_WAL = "services.worker.transport:sqlite_wal"
 SQLITE_BUSY_TIMEOUT_S = 30
 RESULT_EXPIRES_S = 7 * 24 * 3600
 #: Set to 1 in every worker process: concurrency comes from processes, not threads.
@@ -98,13 +99,16 @@ def celery_config(settings: Settings, worker: WorkerSettings) -> dict[str, Any]:
         "database_engine_options": {"connect_args": {"timeout": SQLITE_BUSY_TIMEOUT_S}}
         if settings.result_backend.startswith("db+sqlite")
         else {},
+        "database_engine_callback": SQLITE_WAL,
         # Long tasks: ack after the work, one message per process at a time.
         "task_acks_late": True,
         "task_reject_on_worker_lost": True,
         "task_acks_on_failure_or_timeout": True,
         "worker_prefetch_multiplier": 1,
         "worker_cancel_long_running_tasks_on_connection_loss": False,
-        "task_track_started": True,
+        # No STARTED state: a write to the result backend per task that nothing reads (the
+        # run's steps record what is running).
+        "task_track_started": False,
         "task_serializer": "json",
         "result_serializer": "json",
         "accept_content": ["json"],

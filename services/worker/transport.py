@@ -36,7 +36,7 @@ from kombu.transport import redis as kombu_redis
 from kombu.transport import sqlalchemy as sqla
 from kombu.transport import virtual
 from kombu.utils.encoding import bytes_to_str
-from sqlalchemy import MetaData, Table, create_engine, delete, text, update
+from sqlalchemy import Engine, MetaData, Table, create_engine, delete, event, text, update
 
 from services.worker.wakeup import Waiter, notify, wake_dir
 
@@ -59,6 +59,24 @@ _NOT_ENGINE_OPTIONS = (
     "visibility_timeout",
     "polling_interval",
 )
+
+
+def sqlite_wal(engine: Engine) -> None:
+    """Open a SQLite engine's connections in WAL mode (the broker's, and the embedded result
+    backend's through Celery's `database_engine_callback`). Its default journal syncs the
+    database and its journal on every commit, and each put, take and ack commits; the WAL
+    syncs one log instead, and readers no longer block the writer. Just as durable
+    (synchronous stays FULL)."""
+    if engine.dialect.name != "sqlite":
+        return
+
+    @event.listens_for(engine, "connect")
+    def _wal(dbapi_connection: Any, _record: Any) -> None:
+        cursor = dbapi_connection.cursor()
+        try:
+            cursor.execute("PRAGMA journal_mode=WAL")
+        finally:
+            cursor.close()
 
 
 class QoS(virtual.QoS):
@@ -98,7 +116,9 @@ class Channel(sqla.Channel):
         options = {
             k: v for k, v in conninfo.transport_options.items() if k not in _NOT_ENGINE_OPTIONS
         }
-        return create_engine(conninfo.hostname, **options)
+        engine = create_engine(conninfo.hostname, **options)
+        sqlite_wal(engine)
+        return engine
 
     @property
     def _table(self) -> Any:

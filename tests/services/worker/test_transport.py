@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 from kombu import Connection
 
+from services.settings import Settings
+from services.worker.app import create_celery
 from services.worker.transport import restore_all
 from services.worker.wakeup import Waiter, notify, wake_dir
 
@@ -130,3 +132,25 @@ def test_a_waiter_is_poked_from_another_thread_also_where_senders_cannot_reach_i
         assert waiter.wait(60.0) is True and waiter.wait(0.0) is False
         waiter.close()
     assert not too_long.exists()  # it never made the folder it could not use
+
+
+def _journal_mode(path: Path) -> str:
+    with sqlite3.connect(path) as db:
+        return db.execute("PRAGMA journal_mode").fetchone()[0]
+
+
+def test_the_broker_and_the_embedded_results_use_sqlite_wal(tmp_path: Path) -> None:
+    # Each put, take and ack commits: in the default journal, each of those syncs twice.
+    path = tmp_path / "broker.db"
+    with _connection(f"sqlite:///{path}", 3600) as conn:
+        conn.SimpleQueue("q").put({"n": 1})
+    assert _journal_mode(path) == "wal"
+
+    settings = Settings(
+        data_dir=tmp_path / "data", redis_url=None, environment="test", secret_key="s" * 32
+    )
+    settings.ensure_dirs()
+    app = create_celery(settings)
+    app.backend.get_task_meta("nobody")
+    assert settings.result_backend.startswith("db+sqlite:///")
+    assert _journal_mode(Path(settings.result_backend.removeprefix("db+sqlite:///"))) == "wal"
