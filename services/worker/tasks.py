@@ -302,7 +302,15 @@ def _options(name: TaskName) -> dict[str, Any]:
         "base": StepTask,
         "soft_time_limit": limits.soft_s,
         "time_limit": limits.hard_s,
+        "ignore_result": not _result_read(name),
     }
+
+
+def _result_read(name: TaskName) -> bool:
+    """Whether anything reads the task's result: a per-camera step's, which a chord counts
+    (orchestration joins the cameras' tasks), and finalize's, whose task id stands for the
+    run. Any other result would be one more write to the result backend per task, unread."""
+    return name == TaskName.FINALIZE or STEP_OF[name].per_camera
 
 
 def _register(name: TaskName, step: Step) -> Task:
