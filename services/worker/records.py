@@ -2,9 +2,9 @@
 artifacts, so that running a step twice leaves the same rows as running it once.
 
 Each function works in the caller's transaction and only flushes; the tasks keep those
-transactions short, and none is open while a step computes. Within a transaction the run, its trial
-and its steps are read once (`held_run`) and changed in place, rather than queried again by
-id or name for every read and every change.
+transactions short, and none is open while a step computes. Within a transaction the run, its
+trial and its steps are read once (`held_run`) and changed in place, not queried again by id or
+name for every read and every change.
 """
 
 from __future__ import annotations
