@@ -13,7 +13,8 @@ Environment (besides the `MARKERFLOW_*` of services.settings):
 - `MARKERFLOW_WORKER_STATIC_WAIT_S` / `MARKERFLOW_WORKER_STATIC_WAIT_TRIES`: a dynamic trial's
   IK whose static trial is still being processed checks again this often, this many times.
 - `MARKERFLOW_WORKER_SQLITE_POLLING_INTERVAL_S`: how often an idle worker polls the SQLite
-  broker when nothing wakes it (default 2; senders wake it, see services.worker.wakeup).
+  broker when nothing wakes it (default 2, also the most Celery waits; senders and the
+  worker's own acks wake it, see services.worker.wakeup).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ SQLA_PREFIX = "sqla+"
 SAFE_SQLA_TRANSPORT = "services.worker.transport:Transport"
 SAFE_REDIS_TRANSPORT = "services.worker.transport:RedisTransport"
 SEND_ONLY_REDIS_BACKEND = "services.worker.results:SendOnlyRedisBackend"
+SQLITE_WAL = "services.worker.transport:sqlite_wal"
 SQLITE_BUSY_TIMEOUT_S = 30
 RESULT_EXPIRES_S = 7 * 24 * 3600
 #: Set to 1 in every worker process: concurrency comes from processes, not threads.
@@ -44,9 +46,10 @@ class WorkerSettings(BaseSettings):
     visibility_timeout_s: PositiveInt | None = None
     static_wait_s: PositiveInt = 15
     static_wait_tries: PositiveInt = 480
-    #: How often an idle worker asks the SQLite broker for work when no sender woke it
-    #: (services.worker.wakeup; Redis pushes instead). Polling alone at 0.5 s cost about 1 s
-    #: of queue overhead per trial (5 steps, each picked up late).
+    #: How often an idle worker asks the SQLite broker for work when nothing woke it
+    #: (services.worker.wakeup: a sender's put, or the worker's own ack; Redis pushes
+    #: instead). Celery's worker loop asks at least every 2 s, whatever this says. Polling
+    #: alone at 0.5 s cost about 1 s of queue overhead per trial (5 steps, each picked up late).
     sqlite_polling_interval_s: PositiveFloat = 2.0
 
     @property
@@ -96,13 +99,16 @@ def celery_config(settings: Settings, worker: WorkerSettings) -> dict[str, Any]:
         "database_engine_options": {"connect_args": {"timeout": SQLITE_BUSY_TIMEOUT_S}}
         if settings.result_backend.startswith("db+sqlite")
         else {},
+        "database_engine_callback": SQLITE_WAL,
         # Long tasks: ack after the work, one message per process at a time.
         "task_acks_late": True,
         "task_reject_on_worker_lost": True,
         "task_acks_on_failure_or_timeout": True,
         "worker_prefetch_multiplier": 1,
         "worker_cancel_long_running_tasks_on_connection_loss": False,
-        "task_track_started": True,
+        # No STARTED state: a write to the result backend per task that nothing reads (the
+        # run's steps record what is running).
+        "task_track_started": False,
         "task_serializer": "json",
         "result_serializer": "json",
         "accept_content": ["json"],
