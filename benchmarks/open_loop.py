@@ -3,11 +3,12 @@
 Unlike a closed loop (a client sends its next request when the last one is answered), each
 client's requests leave on a fixed schedule whether or not the API keeps up, as browsers
 polling on a timer do, so a slow API shows as growing latency and not as a lower request rate.
-Clients start spread over the first period. Latency is measured from the scheduled send time,
-so time a request spent waiting for a free connection counts too.
+Clients start spread over the first period; with several paths, client ``i`` polls path
+``i % len(paths)`` (a lab's dashboards watching different runs). Latency is measured from the
+scheduled send time, so time a request spent waiting for a free connection counts too.
 
 Run: ``python -m benchmarks.open_loop --base http://127.0.0.1:8000 --token mf_... \\
---path /api/v1/runs/1 [--clients 200] [--rate-hz 1] [--seconds 20]``.
+--path /api/v1/runs/1 [--path ...] [--clients 200] [--rate-hz 1] [--seconds 20]``.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import asyncio
 import json
 import time
 from collections import Counter
+from collections.abc import Sequence
 from typing import Any
 
 import aiohttp
@@ -55,7 +57,7 @@ async def _client(
 async def open_loop(
     base: str,
     token: str,
-    path: str,
+    paths: str | Sequence[str],
     clients: int = 200,
     rate_hz: float = 1.0,
     seconds: float = 20.0,
@@ -63,6 +65,9 @@ async def open_loop(
     timeout_s: float = 10.0,
 ) -> dict[str, Any]:
     """p50/p99 (ms) of the 200 answers after ``warmup_s``, errors by kind, achieved rate."""
+    paths = [paths] if isinstance(paths, str) else list(paths)
+    if not paths or clients < 1 or rate_hz <= 0:
+        raise ValueError("open_loop needs a path, at least one client and a positive rate")
     period = 1.0 / rate_hz
     connector = aiohttp.TCPConnector(limit=clients, keepalive_timeout=120)
     async with aiohttp.ClientSession(
@@ -77,18 +82,18 @@ async def open_loop(
         warm_errors: Counter[str] = Counter()
         measured: list[float] = []
         errors: Counter[str] = Counter()
-        offsets = [i * period / clients for i in range(clients)]
+        plan = [(paths[i % len(paths)], i * period / clients) for i in range(clients)]
         await asyncio.gather(
             *(
                 _client(session, path, start + o, period, start + warmup_s, warm, warm_errors)
-                for o in offsets
+                for path, o in plan
             )
         )
         t0 = loop.time()
         await asyncio.gather(
             *(
                 _client(session, path, t0 + o, period, t0 + seconds, measured, errors)
-                for o in offsets
+                for path, o in plan
             )
         )
         elapsed = loop.time() - t0
@@ -97,6 +102,7 @@ async def open_loop(
         "clients": clients,
         "rate_hz_per_client": rate_hz,
         "seconds": seconds,
+        "paths": paths,
         "offered_rps": clients * rate_hz,
         "achieved_rps": len(measured) / elapsed,
         "p50_ms": float(np.percentile(lat, 50)) if lat.size else None,
@@ -115,7 +121,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", required=True)
     parser.add_argument("--token", required=True)
-    parser.add_argument("--path", required=True)
+    parser.add_argument("--path", required=True, action="append", help="repeat to mix paths")
     parser.add_argument("--clients", type=int, default=200)
     parser.add_argument("--rate-hz", type=float, default=1.0)
     parser.add_argument("--seconds", type=float, default=20.0)

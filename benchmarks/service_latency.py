@@ -1,4 +1,7 @@
-"""`bench service` 1: GET latency p50/p99 of a few read endpoints under concurrent clients."""
+"""`bench service` 1: the read endpoints under load. Closed loop (each client sends its next
+GET when the last is answered): p50/p99 per endpoint at each level of clients, and the
+throughput of the DB-backed endpoints; open loop (benchmarks.open_loop): dashboards polling
+on a timer."""
 
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ from typing import Any
 import aiohttp
 import numpy as np
 
+from benchmarks.open_loop import open_loop
 from benchmarks.service_stack import ServiceBenchConfig
 
 # --- 1. latency ---
@@ -121,3 +125,80 @@ def measure_latency(
     return {
         str(c): asyncio.run(_latency_level(base, token, paths, c, config)) for c in config.clients
     }
+
+
+# --- throughput and open loop ---
+
+
+async def _throughput(
+    base: str, token: str, paths: list[str], config: ServiceBenchConfig
+) -> dict[str, Any]:
+    """`throughput_clients` clients in a closed loop for `throughput_s`, each cycling through
+    `paths` (started at different offsets): answered GETs per second, whatever the latency."""
+    clients = config.throughput_clients
+    connector = aiohttp.TCPConnector(limit=clients, keepalive_timeout=120)
+    ok = 0
+    errors: Counter[str] = Counter()
+    async with aiohttp.ClientSession(
+        base_url=base,
+        headers={"Authorization": f"Bearer {token}"},
+        connector=connector,
+        timeout=aiohttp.ClientTimeout(total=config.request_timeout_s),
+    ) as client:
+
+        async def one_client(first: int, until: float, count: bool) -> None:
+            nonlocal ok
+            i = first
+            while time.perf_counter() < until:
+                try:
+                    async with client.get(paths[i % len(paths)]) as r:
+                        await r.read()
+                        status = r.status
+                except (aiohttp.ClientError, TimeoutError) as exc:
+                    errors[type(exc).__name__] += count
+                    continue
+                finally:
+                    i += 1
+                if status == 200:
+                    ok += count
+                else:
+                    errors[str(status)] += count
+
+        warm_until = time.perf_counter() + 1.0  # open the connections, warm the pool
+        await asyncio.gather(*(one_client(c, warm_until, False) for c in range(clients)))
+        t0 = time.perf_counter()
+        until = t0 + config.throughput_s
+        await asyncio.gather(*(one_client(c, until, True) for c in range(clients)))
+        elapsed = time.perf_counter() - t0
+    return {
+        "clients": clients,
+        "seconds": elapsed,
+        "paths": paths,
+        "requests": ok,
+        "gets_per_s": ok / elapsed,
+        "errors": sum(errors.values()),
+        "error_kinds": {k: v for k, v in errors.items() if v},
+    }
+
+
+def measure_throughput(
+    base: str, token: str, paths: list[str], config: ServiceBenchConfig
+) -> dict[str, Any]:
+    return asyncio.run(_throughput(base, token, paths, config))
+
+
+def measure_open_loop(
+    base: str, token: str, paths: list[str], config: ServiceBenchConfig
+) -> dict[str, Any]:
+    """`open_loop_clients` dashboards polling `paths` at `open_loop_hz` each."""
+    return asyncio.run(
+        open_loop(
+            base,
+            token,
+            paths,
+            clients=config.open_loop_clients,
+            rate_hz=config.open_loop_hz,
+            seconds=config.open_loop_s,
+            timeout_s=config.request_timeout_s,
+        )
+    )

@@ -3,10 +3,12 @@ worker subprocesses on 127.0.0.1."""
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +36,13 @@ class ServiceBenchConfig:
     api_processes: tuple[int, ...] = (1, 2)
     #: Requests each client sends to each endpoint (bounded, so the run is bounded).
     requests_per_client: int = 10
+    #: Closed-loop throughput of the DB-backed endpoints: this many clients for this long.
+    throughput_clients: int = 50
+    throughput_s: float = 10.0
+    #: Open loop: this many dashboards, each polling one DB-backed endpoint at this rate.
+    open_loop_clients: int = 200
+    open_loop_hz: float = 1.0
+    open_loop_s: float = 30.0
     #: Per endpoint and level: clients send no new request after this many seconds, and one
     #: request gives up after `request_timeout_s` (counted as an error), so a run is bounded.
     latency_budget_s: float = 60.0
@@ -48,6 +57,13 @@ class ServiceBenchConfig:
     seed_sessions: int = 4
     #: None: a scratch SQLite file; else a migrated-on-the-spot database URL (e.g. PostgreSQL).
     database_url: str | None = None
+    #: A PostgreSQL server's URL (any database on it): the run creates a scratch database
+    #: there and drops it afterwards. Wins over `database_url`.
+    postgres_server: str | None = None
+    #: CPUs (taskset list, e.g. "1") for the API processes and for this process, the load
+    #: generator; None: unpinned. Pinned apart, the client's work stops showing as API latency.
+    api_cpus: str | None = None
+    client_cpus: str | None = None
     timeout_s: float = 600.0
     env: dict[str, str] = field(default_factory=dict)
     #: Keep the database, logs and uploads here (default: a temporary folder, removed).
@@ -63,6 +79,8 @@ class ServiceBenchConfig:
             upload_bytes=200 * MB,
             overhead_trials=2,
             batch_trials=3,
+            throughput_s=5.0,
+            open_loop_s=10.0,
         )
 
 
@@ -171,6 +189,110 @@ def seed_stack(url: str, settings: Any, config: ServiceBenchConfig, tmp: Path) -
         )
 
 
+@dataclass
+class Stack:
+    """What the API and worker subprocesses need: settings, environment, the seeded rows."""
+
+    url: str
+    settings: Any
+    env: dict[str, str]
+    seeded: Seeded
+
+
+def prepare_stack(
+    config: ServiceBenchConfig, tmp: Path, url: str | None, progress: Progress
+) -> Stack:
+    """Settings on `url` (default: a SQLite file in `tmp`), migrated and seeded, and the
+    subprocesses' environment (this one's, less any MARKERFLOW_* of the caller's)."""
+    import secrets
+
+    from services.db.engine import dispose_engines
+    from services.db.migrate import upgrade_head
+    from services.settings import Settings
+    from services.worker.embedded import worker_env
+
+    data_dir = tmp / "data"
+    url = url or f"sqlite:///{data_dir / 'markerflow.db'}"
+    secret = secrets.token_urlsafe(32)
+    max_upload = max(2 * GIB, config.upload_bytes + 64 * MB)
+    settings = Settings(
+        data_dir=data_dir,
+        database_url=url,
+        redis_url=None,
+        secret_key=secret,
+        max_upload_bytes=max_upload,
+    )
+    settings.ensure_dirs()
+    progress("migrating and seeding the database")
+    upgrade_head(url)
+    seeded = seed_stack(url, settings, config, tmp)
+    dispose_engines(url)
+    base_env = {k: v for k, v in os.environ.items() if not k.startswith("MARKERFLOW_")}
+    extra = {
+        "MARKERFLOW_SECRET_KEY": secret,
+        "MARKERFLOW_MAX_UPLOAD_BYTES": str(max_upload),
+        "MARKERFLOW_DEFAULT_POSE": "stub",
+        "MARKERFLOW_WORKER_STATIC_WAIT_S": "1",
+        **config.env,
+    }
+    saved = dict(os.environ)
+    try:  # worker_env starts from os.environ; give it ours without MARKERFLOW_* leftovers
+        os.environ.clear()
+        os.environ.update(base_env)
+        env = worker_env(settings, extra)
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    return Stack(url=url, settings=settings, env=env, seeded=seeded)
+
+
+@contextmanager
+def scratch_postgres(server_url: str) -> Iterator[str]:
+    """A new, empty database on the PostgreSQL server at `server_url`, dropped on exit."""
+    from sqlalchemy import text
+
+    from services.db.engine import make_engine, normalize_url
+
+    server = normalize_url(server_url)
+    if server.get_backend_name() != "postgresql":
+        raise ValueError(f"--postgres needs a postgresql:// URL, not {server_url!r}")
+    name = f"markerflow_bench_{uuid.uuid4().hex[:10]}"
+    admin = make_engine(server, isolation_level="AUTOCOMMIT", pool_size=1, max_overflow=0)
+    try:
+        with admin.connect() as conn:
+            conn.execute(text(f'CREATE DATABASE "{name}"'))
+        try:
+            yield server.set(database=name).render_as_string(hide_password=False)
+        finally:
+            from services.db.engine import dispose_engines
+
+            dispose_engines(server.set(database=name).render_as_string(hide_password=False))
+            with admin.connect() as conn:  # FORCE: a killed API may leave sessions behind
+                conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    finally:
+        admin.dispose()
+
+
+@contextmanager
+def pinned(cpus: str | None) -> Iterator[None]:
+    """This process (the load generator) on `cpus` (e.g. "0" or "0,1") for the block."""
+    if not cpus:
+        yield
+        return
+    before = os.sched_getaffinity(0)
+    wanted = {int(c) for part in cpus.split(",") for c in _cpu_range(part)}
+    os.sched_setaffinity(0, wanted)
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, before)
+
+
+def _cpu_range(part: str) -> range:
+    lo, _, hi = part.partition("-")
+    return range(int(lo), int(hi or lo) + 1)
+
+
 # --- processes ---
 
 
@@ -195,9 +317,12 @@ def start_worker(settings: Any, env: dict[str, str], tmp: Path, concurrency: int
     return proc
 
 
-def start_api(env: dict[str, str], tmp: Path, processes: int = 1) -> tuple[LoggedProcess, str]:
+def start_api(
+    env: dict[str, str], tmp: Path, processes: int = 1, cpus: str | None = None
+) -> tuple[LoggedProcess, str]:
     port = free_port()
-    cmd = [sys.executable, "-m", "uvicorn", "--factory"]
+    cmd = ["taskset", "-c", cpus] if cpus else []
+    cmd += [sys.executable, "-m", "uvicorn", "--factory"]
     cmd += ["services.composition:create_production_app", "--host", "127.0.0.1"]
     cmd += ["--port", str(port), "--log-level", "warning", "--no-access-log"]
     if processes > 1:

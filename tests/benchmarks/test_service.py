@@ -22,6 +22,11 @@ def test_service_benchmark_smoke() -> None:
         seed_sessions=1,
         duration_s=1.5,
         timeout_s=180.0,
+        throughput_clients=4,
+        throughput_s=1.0,
+        open_loop_clients=4,
+        open_loop_hz=2.0,
+        open_loop_s=2.0,
     )
     result = run(config)
 
@@ -35,6 +40,16 @@ def test_service_benchmark_smoke() -> None:
                 assert v["errors"] == 0, v
                 assert _positive(v["p50_ms"]) and _positive(v["p99_ms"])
                 assert v["p99_ms"] >= v["p50_ms"]
+
+    assert result["throughput"] == result["throughput_by_api_processes"]["1"]
+    assert result["open_loop"] == result["open_loop_by_api_processes"]["1"]
+    for n, t in result["throughput_by_api_processes"].items():
+        assert t["errors"] == 0 and _positive(t["gets_per_s"]), t
+        assert t["gets_per_s_per_process"] == t["gets_per_s"] / int(n)
+        assert "health" not in " ".join(t["paths"])  # DB-backed endpoints only
+    for o in result["open_loop_by_api_processes"].values():
+        assert o["errors"] == 0 and o["requests"] > 0, o
+        assert o["clients"] == 4 and _positive(o["p50_ms"]) and o["p99_ms"] >= o["p50_ms"]
 
     up = result["upload"]
     assert up["bytes"] >= 3 * MB
@@ -55,3 +70,4 @@ def test_service_benchmark_smoke() -> None:
     text = summary(result)
     assert "trials/min" in text and "MB/s" in text and "p99" in text
     assert "2 API processes" in text
+    assert "closed loop GETs/s" in text and "open loop" in text
