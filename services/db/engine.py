@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, exc
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import StaticPool
@@ -20,7 +21,12 @@ SQLITE_BUSY_TIMEOUT_S = 30
 # Keyed by URL; one engine (and pool) per database per process.
 _lock = threading.Lock()
 _engines: dict[str, Engine] = {}
-_sessionmakers: dict[str, sessionmaker[Session]] = {}
+_sessionmakers: dict[tuple[str, bool], sessionmaker[Session]] = {}
+
+#: A pooled server connection idle this long is pinged before it is handed out, so one that a
+#: restarted server or a firewall dropped is replaced rather than failing a request. Busier
+#: connections are not: `pool_pre_ping` pinged at every checkout, a round trip per request.
+PING_IDLE_S = 1.0
 
 
 def normalize_url(url: str | URL) -> URL:
@@ -49,7 +55,9 @@ def make_engine(url: str | URL, *, sqlite_foreign_keys: bool = True, **kwargs: A
         kwargs.setdefault("pool_size", POOL_SIZE)
         kwargs.setdefault("max_overflow", POOL_OVERFLOW)
     if parsed.get_backend_name() != "sqlite":
-        return create_engine(parsed, pool_pre_ping=True, **kwargs)
+        engine = create_engine(parsed, **kwargs)
+        _ping_when_idle(engine)
+        return engine
 
     connect_args = {"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT_S}
     if _is_memory(parsed):
@@ -72,6 +80,27 @@ def make_engine(url: str | URL, *, sqlite_foreign_keys: bool = True, **kwargs: A
     return engine
 
 
+def _ping_when_idle(engine: Engine) -> None:
+    @event.listens_for(engine, "checkin")
+    def _checked_in(_dbapi_connection: Any, record: Any) -> None:
+        record.info["checked_in_at"] = time.monotonic()
+
+    @event.listens_for(engine, "checkout")
+    def _checked_out(dbapi_connection: Any, record: Any, _proxy: Any) -> None:
+        checked_in_at = record.info.pop("checked_in_at", None)
+        if checked_in_at is None or time.monotonic() - checked_in_at < PING_IDLE_S:
+            return  # just connected, or in use a moment ago
+        try:
+            alive = engine.dialect.do_ping(dbapi_connection)
+            dbapi_connection.rollback()  # the ping's SELECT opened a transaction
+        except engine.dialect.loaded_dbapi.Error as err:
+            if not engine.dialect.is_disconnect(err, dbapi_connection, None):
+                raise
+            alive = False
+        if not alive:  # the pool discards this connection and checks out another
+            raise exc.DisconnectionError("pooled connection was closed by the server")
+
+
 def get_engine(url: str | None = None) -> Engine:
     """The process-wide engine for `url` (default: settings.database_url)."""
     key = url or get_settings().database_url
@@ -80,14 +109,31 @@ def get_engine(url: str | None = None) -> Engine:
         if engine is None:
             engine = _engines[key] = make_engine(key)
             # expire_on_commit=False: objects stay readable after session_scope commits.
-            _sessionmakers[key] = sessionmaker(bind=engine, expire_on_commit=False)
+            _sessionmakers[key, False] = sessionmaker(bind=engine, expire_on_commit=False)
+            _sessionmakers[key, True] = sessionmaker(
+                bind=_autocommit(engine), expire_on_commit=False
+            )
     return engine
 
 
-def get_sessionmaker(url: str | None = None) -> sessionmaker[Session]:
+def _autocommit(engine: Engine) -> Engine:
+    """The engine (same pool) in autocommit where that saves round trips: each PostgreSQL
+    transaction costs a BEGIN and a COMMIT/ROLLBACK, while SQLite's driver opens none for reads
+    anyway (and switching its isolation level back costs a statement per checkin)."""
+    if engine.dialect.name == "sqlite":
+        return engine
+    return engine.execution_options(isolation_level="AUTOCOMMIT")
+
+
+def get_sessionmaker(url: str | None = None, *, autocommit: bool = False) -> sessionmaker[Session]:
+    """Sessions on `url`'s engine. `autocommit=True`: each statement commits on its own (no
+    transaction to begin or end), for requests that only read, or write one row at a time."""
     key = url or get_settings().database_url
-    get_engine(key)
-    return _sessionmakers[key]
+    maker = _sessionmakers.get((key, autocommit))  # once a request: no lock when cached
+    if maker is None:
+        get_engine(key)
+        maker = _sessionmakers[key, autocommit]
+    return maker
 
 
 @contextmanager
@@ -116,4 +162,5 @@ def dispose_engines(url: str | None = None) -> None:
             engine = _engines.pop(key, None)
             if engine is not None:
                 engine.dispose()
-            _sessionmakers.pop(key, None)
+            _sessionmakers.pop((key, False), None)
+            _sessionmakers.pop((key, True), None)
