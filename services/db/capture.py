@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session
 
 from services.db.base import utcnow
@@ -88,14 +88,17 @@ def create_trial(db: Session, session: CaptureSession, *, name: str, kind: Trial
     return trial
 
 
+# Built once: building a statement and its cache key cost more than running it.
+_OWNED_TRIAL = (
+    select(Trial)
+    .join(CaptureSession, Trial.session_id == CaptureSession.id)
+    .where(Trial.id == bindparam("trial_id"), CaptureSession.owner_id == bindparam("owner_id"))
+)
+
+
 def get_owned_trial(db: Session, *, owner_id: int, trial_id: int) -> Trial | None:
     """The trial, or None if it does not exist or its session is someone else's (answer 404)."""
-    stmt = (
-        select(Trial)
-        .join(CaptureSession, Trial.session_id == CaptureSession.id)
-        .where(Trial.id == trial_id, CaptureSession.owner_id == owner_id)
-    )
-    return db.scalar(stmt)
+    return db.scalar(_OWNED_TRIAL, {"trial_id": trial_id, "owner_id": owner_id})
 
 
 def list_trials(

@@ -30,10 +30,15 @@ def paginate(db: Session, stmt: Select[tuple[T]], *, offset: int, limit: int) ->
         raise FieldValidationError("offset", f"must be >= 0, got {offset}")
     if not 1 <= limit <= MAX_LIMIT:
         raise FieldValidationError("limit", f"must be between 1 and {MAX_LIMIT}, got {limit}")
+    # The count rides along with the page as a window function: one query, not two.
+    rows = db.execute(stmt.add_columns(func.count().over()).offset(offset).limit(limit)).all()
+    if rows:
+        return Page(data=[row[0] for row in rows], count=rows[0][1])
+    if offset == 0:
+        return Page(data=[], count=0)
+    # Past the last page: no row to carry the count.
     count_stmt = select(func.count()).select_from(stmt.order_by(None).subquery())
-    count = db.scalar(count_stmt) or 0
-    data = list(db.scalars(stmt.offset(offset).limit(limit)))
-    return Page(data=data, count=count)
+    return Page(data=[], count=db.scalar(count_stmt) or 0)
 
 
 def created_between(

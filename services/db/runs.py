@@ -9,8 +9,8 @@ from collections.abc import Iterable, Mapping
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy import bindparam, select
+from sqlalchemy.orm import Session, joinedload, selectinload
 
 from services.db.base import utcnow
 from services.db.enums import RunStatus, StepName, StepStatus, check_run_transition
@@ -78,15 +78,22 @@ def set_current_run(db: Session, trial: Trial, run: Run) -> Trial:
     return trial
 
 
+# Built once: building a statement and its cache key cost more than running it.
+_OWNED_RUN = (
+    select(Run)
+    .join(Trial, Run.trial_id == Trial.id)
+    .join(CaptureSession, Trial.session_id == CaptureSession.id)
+    .where(Run.id == bindparam("run_id"), CaptureSession.owner_id == bindparam("owner_id"))
+    # Its few steps in the same query: every reader of a run shows them.
+    .options(joinedload(Run.steps))
+)
+
+
 def get_owned_run(db: Session, *, owner_id: int, run_id: int) -> Run | None:
-    """The run, or None if it does not exist or its trial is someone else's (answer 404)."""
-    stmt = (
-        select(Run)
-        .join(Trial, Run.trial_id == Trial.id)
-        .join(CaptureSession, Trial.session_id == CaptureSession.id)
-        .where(Run.id == run_id, CaptureSession.owner_id == owner_id)
-    )
-    return db.scalar(stmt)
+    """The run with its steps, or None if it does not exist or its trial is someone else's
+    (answer 404)."""
+    result = db.scalars(_OWNED_RUN, {"run_id": run_id, "owner_id": owner_id})
+    return result.unique().one_or_none()
 
 
 def list_runs(
@@ -117,7 +124,8 @@ def list_runs(
         stmt, Run.created_at, created_after=created_after, created_before=created_before
     )
     stmt = stmt.order_by(Run.created_at.desc(), Run.id.desc())
-    return paginate(db, stmt, offset=offset, limit=limit)
+    # The page's steps in one more query (every reader of a run shows them).
+    return paginate(db, stmt.options(selectinload(Run.steps)), offset=offset, limit=limit)
 
 
 def start_run(db: Session, run: Run, *, worker: str) -> Run:

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Annotated
 
 from fastapi import APIRouter, Body, Query, status
 from sqlalchemy import select
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import Session
 
 from services.api.deps import (
     CurrentUser,
@@ -38,14 +37,6 @@ from services.db.tables import Run, Trial
 router = APIRouter(tags=["runs"])
 
 OverridesBody = Annotated[RunOverrides | None, Body()]
-
-
-def with_steps(db: Session, page: Sequence[Run]) -> list[Run]:
-    """Load the steps of many runs in one query, keeping their order."""
-    ids = [run.id for run in page]
-    if ids:
-        db.scalars(select(Run).where(Run.id.in_(ids)).options(selectinload(Run.steps))).all()
-    return list(page)
 
 
 def _queued(run: Run, task_id: str) -> RunQueued:
@@ -101,7 +92,7 @@ def process_session(
 
 
 @router.get("/runs", response_model=Page[RunPublic])
-def list_runs(
+async def list_runs(
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
@@ -123,18 +114,18 @@ def list_runs(
         offset=paging.offset,
         limit=paging.limit,
     )
-    data = [RunPublic.model_validate(run) for run in with_steps(db, page.data)]
+    data = [RunPublic.model_validate(run) for run in page.data]
     return Page(data=data, count=page.count)
 
 
 @router.get("/runs/{run_id}", response_model=RunPublic)
-def read_run(run: OwnedRun) -> Run:
+async def read_run(run: OwnedRun) -> Run:
     """The run's status and each step's status, progress, seconds and error."""
     return run
 
 
 @router.get("/trials/{trial_id}/runs", response_model=Page[RunPublic])
-def list_trial_runs(
+async def list_trial_runs(
     trial: OwnedTrial,
     user: CurrentUser,
     db: SessionDep,
@@ -144,7 +135,7 @@ def list_trial_runs(
     created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
 ) -> Page[RunPublic]:
     """The trial's runs, newest first (GET /runs?trial_id=..., after the ownership check)."""
-    return list_runs(
+    return await list_runs(
         user,
         db,
         paging,
