@@ -34,6 +34,7 @@ from services.api.routes import (
     users,
 )
 from services.api.security_headers import SecurityHeaders
+from services.api.token_cache import TokenCache
 from services.dashboard.mount import STATIC_DIR, mount_dashboard
 from services.queue_contract import Dispatcher, HealthProbe, NoProbe, UnconfiguredDispatcher
 from services.settings import Settings, get_settings
@@ -51,7 +52,9 @@ def health(request: Request) -> Health:
 def api_router() -> APIRouter:
     router = APIRouter(prefix=API_PREFIX, responses=ERROR_RESPONSES)
     router.add_api_route("/health", health, methods=["GET"], tags=["health"])
-    modules = (auth, users, subjects, sessions, trials, uploads, runs, artifacts, media, batches)
+    # Matched in this order, route by route, on every request: the routes dashboards poll
+    # come first (matching /runs/{id} behind the others cost more than its handler).
+    modules = (runs, sessions, trials, batches, artifacts, media, uploads, subjects, users, auth)
     for module in modules:
         router.include_router(module.router)
     return router
@@ -92,6 +95,7 @@ def create_app(
     app.state.dispatcher = dispatcher if dispatcher is not None else UnconfiguredDispatcher()
     app.state.health_probe = health_probe or NoProbe()
     app.state.auth_limiter = FailedAuthLimiter(settings.auth_failures_per_minute, window_s=60.0)
+    app.state.token_cache = TokenCache()
     install_error_handlers(app)
     app.include_router(api_router())
     install_openapi(app, settings)

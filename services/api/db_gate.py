@@ -1,10 +1,12 @@
 """At most DB_SESSIONS requests of one API process use the database at once.
 
-Sync routes and dependencies each take a thread from anyio's pool (API_THREADS), and a
-request keeps its pooled connection between those hops. Unbounded, 200 clients checked out
-every connection and then waited for threads held by requests waiting for a connection: a
-deadlock until the pool timed out. Requests wait for the gate on the event loop, holding
-neither a thread nor a connection, and a request inside it always finds both.
+Sync routes and the database work of non-GET requests each take a thread from anyio's pool
+(API_THREADS), and a request keeps its pooled connection between those hops. Unbounded, 200
+clients checked out every connection and then waited for threads held by requests waiting
+for a connection: a deadlock until the pool timed out. Requests wait for the gate on the
+event loop, holding neither a thread nor a connection, and a request inside it always finds
+both. (A GET's reads run on the event loop itself, see services.api.deps, but hold a pooled
+connection across their awaits all the same, so they pass the gate too.)
 """
 
 from __future__ import annotations

@@ -1,10 +1,18 @@
 """Dependencies shared by the routers: settings, database session, store, dispatcher, the
-current user, paging, and the ownership checks (another user's id answers 404)."""
+current user, paging, and the ownership checks (another user's id answers 404).
+
+A GET's database work is a few short, indexed reads: it runs on the event loop, in an
+autocommit session (no BEGIN/ROLLBACK), with no hop to a thread and back for each dependency
+(that hop cost more than the reads). Other methods, whose transactions may wait on locks,
+run their dependencies' database work on a thread as sync routes do (see `db_call`).
+"""
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
-from typing import Annotated
+from collections.abc import AsyncIterator, Callable
+from datetime import datetime
+from functools import partial
+from typing import Annotated, Any, TypeVar
 
 import anyio
 import anyio.to_thread
@@ -16,7 +24,9 @@ from services.api.auth_limit import FailedAuthLimiter
 from services.api.db_gate import DbGate, DbLease
 from services.api.errors import ApiError, not_found
 from services.api.schemas.common import MAX_ID
+from services.api.token_cache import TokenCache
 from services.db import accounts, batches, capture, runs, subjects
+from services.db.base import utcnow
 from services.db.engine import get_sessionmaker
 from services.db.paging import MAX_LIMIT
 from services.db.tables import Artifact, Batch, CaptureSession, Run, Subject, Trial, User
@@ -24,12 +34,25 @@ from services.queue_contract import Dispatcher
 from services.settings import Settings
 from services.storage import ArtifactStore
 
+T = TypeVar("T")
 
-def get_settings_dep(request: Request) -> Settings:
+#: Requests whose database work runs on the event loop, in an autocommit session.
+READ_METHODS = frozenset({"GET", "HEAD"})
+
+
+# The dependencies that do no I/O are `async def` too: FastAPI runs a plain `def` one on a
+# thread, a hop there and back that costs more than the function.
+
+
+async def get_settings_dep(request: Request) -> Settings:
     return request.app.state.settings
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+
+
+def reads_inline(request: Request) -> bool:
+    return request.method in READ_METHODS
 
 
 async def get_db(request: Request, settings: SettingsDep) -> AsyncIterator[Session]:
@@ -38,17 +61,28 @@ async def get_db(request: Request, settings: SettingsDep) -> AsyncIterator[Sessi
     gate: DbGate = request.app.state.db_gate
     async with gate.held() as lease:
         request.state.db_lease = lease
-        session = get_sessionmaker(settings.database_url)()
+        inline = reads_inline(request)
+        session = get_sessionmaker(settings.database_url, autocommit=inline)()
         try:
             yield session
         finally:
-            # Closing may roll back (I/O): off the loop, on a thread of its own, and to the
-            # end even if the client went away, so the connection returns to the pool.
-            with anyio.CancelScope(shield=True):
-                await anyio.to_thread.run_sync(session.close, limiter=anyio.CapacityLimiter(1))
+            if inline:
+                session.close()  # no transaction is open: nothing to roll back, no I/O
+            else:
+                # Closing may roll back (I/O): off the loop, on a thread of its own, and to
+                # the end even if the client went away, so the connection returns to the pool.
+                with anyio.CancelScope(shield=True):
+                    await anyio.to_thread.run_sync(session.close, limiter=anyio.CapacityLimiter(1))
 
 
 SessionDep = Annotated[Session, Depends(get_db)]
+
+
+async def db_call(request: Request, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """`fn(*args, **kwargs)`: right here for a read request, else on a thread."""
+    if reads_inline(request):
+        return fn(*args, **kwargs)
+    return await anyio.to_thread.run_sync(partial(fn, *args, **kwargs))
 
 
 def db_lease(request: Request) -> DbLease:
@@ -56,14 +90,14 @@ def db_lease(request: Request) -> DbLease:
     return request.state.db_lease
 
 
-def get_store(request: Request) -> ArtifactStore:
+async def get_store(request: Request) -> ArtifactStore:
     return request.app.state.store
 
 
 StoreDep = Annotated[ArtifactStore, Depends(get_store)]
 
 
-def get_dispatcher(request: Request) -> Dispatcher:
+async def get_dispatcher(request: Request) -> Dispatcher:
     return request.app.state.dispatcher
 
 
@@ -84,7 +118,12 @@ def _unauthorized(message: str) -> ApiError:
     )
 
 
-def get_current_user(
+def _touch(db: Session, token_id: int, now: datetime) -> None:
+    accounts.touch_token_id(db, token_id, now)
+    db.commit()
+
+
+async def get_current_user(
     request: Request,
     db: SessionDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
@@ -100,18 +139,35 @@ def get_current_user(
         )
     if credentials is None:
         raise _unauthorized("missing bearer token (send `Authorization: Bearer <token>`)")
-    user = accounts.authenticate_token(db, credentials.credentials)
+    plaintext = credentials.credentials
+    digest = accounts.hash_token(plaintext)
+    cache: TokenCache = request.app.state.token_cache
+    cached = cache.get(digest)
+    user: User | None = None
+    if cached is not None:
+        if await db_call(request, accounts.token_is_live, db, cached.token_id):
+            user = cached.user()
+        else:  # revoked since it was cached: the full lookup below refuses it
+            cache.forget(digest)
     if user is None:
-        limiter.failed(client)
-        raise _unauthorized("invalid or revoked token")
-    db.commit()  # keep last_used_at when it was touched; otherwise a no-op
+        token = await db_call(request, accounts.find_live_token, db, plaintext)
+        if token is None:
+            limiter.failed(client)
+            raise _unauthorized("invalid or revoked token")
+        cached, user = cache.put(digest, token), token.user
+    now = utcnow()
+    if accounts.touch_due(cached.last_used_at, now):
+        # A write, at most once a minute per token: on a thread even for a GET, as it may
+        # wait for SQLite's write lock.
+        await anyio.to_thread.run_sync(_touch, db, cached.token_id, now)
+        cache.touched(digest, now)
     return user
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
 
 
-def get_admin(user: CurrentUser) -> User:
+async def get_admin(user: CurrentUser) -> User:
     if not user.is_admin:
         raise ApiError(status.HTTP_403_FORBIDDEN, "authorization", "admins only")
     return user
@@ -130,16 +186,19 @@ def require_admin_for(user: User, field: str) -> None:
 
 
 class Paging:
-    def __init__(
-        self,
-        skip: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
-        limit: Annotated[int, Query(ge=1, le=MAX_LIMIT)] = 100,
-    ) -> None:
-        self.offset = skip
+    def __init__(self, offset: int, limit: int) -> None:
+        self.offset = offset
         self.limit = limit
 
 
-PagingDep = Annotated[Paging, Depends()]
+async def paging(
+    skip: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
+    limit: Annotated[int, Query(ge=1, le=MAX_LIMIT)] = 100,
+) -> Paging:
+    return Paging(skip, limit)
+
+
+PagingDep = Annotated[Paging, Depends(paging)]
 
 
 # --- ownership ----------------------------------------------------------------------------
@@ -147,48 +206,73 @@ PagingDep = Annotated[Paging, Depends()]
 PathId = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 
-def owned_subject(subject_id: PathId, db: SessionDep, user: CurrentUser) -> Subject:
-    subject = subjects.get_owned_subject(db, owner_id=user.id, subject_id=subject_id)
+async def owned_subject(
+    request: Request, subject_id: PathId, db: SessionDep, user: CurrentUser
+) -> Subject:
+    find = subjects.get_owned_subject
+    subject = await db_call(request, find, db, owner_id=user.id, subject_id=subject_id)
     if subject is None:
         raise not_found("subject", subject_id)
     return subject
 
 
-def owned_session(session_id: PathId, db: SessionDep, user: CurrentUser) -> CaptureSession:
-    session = capture.get_owned_session(db, owner_id=user.id, session_id=session_id)
+async def owned_session(
+    request: Request, session_id: PathId, db: SessionDep, user: CurrentUser
+) -> CaptureSession:
+    find = capture.get_owned_session
+    session = await db_call(request, find, db, owner_id=user.id, session_id=session_id)
     if session is None:
         raise not_found("session", session_id)
     return session
 
 
-def owned_trial(trial_id: PathId, db: SessionDep, user: CurrentUser) -> Trial:
-    trial = capture.get_owned_trial(db, owner_id=user.id, trial_id=trial_id)
+async def owned_trial(
+    request: Request, trial_id: PathId, db: SessionDep, user: CurrentUser
+) -> Trial:
+    find = capture.get_owned_trial
+    trial = await db_call(request, find, db, owner_id=user.id, trial_id=trial_id)
     if trial is None:
         raise not_found("trial", trial_id)
     return trial
 
 
-def owned_run(run_id: PathId, db: SessionDep, user: CurrentUser) -> Run:
-    run = runs.get_owned_run(db, owner_id=user.id, run_id=run_id)
+async def owned_run(request: Request, run_id: PathId, db: SessionDep, user: CurrentUser) -> Run:
+    run = await db_call(request, runs.get_owned_run, db, owner_id=user.id, run_id=run_id)
     if run is None:
         raise not_found("run", run_id)
     return run
 
 
-def owned_artifact(artifact_id: PathId, db: SessionDep, user: CurrentUser) -> Artifact:
+def _owned_artifact(db: Session, owner_id: int, artifact_id: int) -> Artifact | None:
     artifact = db.get(Artifact, artifact_id)
-    if artifact is None or runs.get_owned_run(db, owner_id=user.id, run_id=artifact.run_id) is None:
+    if (
+        artifact is None
+        or runs.get_owned_run(db, owner_id=owner_id, run_id=artifact.run_id) is None
+    ):
+        return None
+    return artifact
+
+
+async def owned_artifact(
+    request: Request, artifact_id: PathId, db: SessionDep, user: CurrentUser
+) -> Artifact:
+    artifact = await db_call(request, _owned_artifact, db, user.id, artifact_id)
+    if artifact is None:
         raise not_found("artifact", artifact_id)
     return artifact
 
 
-def visible_batch(batch_id: PathId, db: SessionDep, user: CurrentUser) -> Batch:
+def _visible_batch(db: Session, user: User, batch_id: int) -> Batch | None:
+    if user.is_admin:
+        return db.get(Batch, batch_id)
+    return batches.get_owned_batch(db, owner_id=user.id, batch_id=batch_id)
+
+
+async def visible_batch(
+    request: Request, batch_id: PathId, db: SessionDep, user: CurrentUser
+) -> Batch:
     """The user's batch; admins see every batch."""
-    batch = (
-        db.get(Batch, batch_id)
-        if user.is_admin
-        else batches.get_owned_batch(db, owner_id=user.id, batch_id=batch_id)
-    )
+    batch = await db_call(request, _visible_batch, db, user, batch_id)
     if batch is None:
         raise not_found("batch", batch_id)
     return batch

@@ -13,7 +13,7 @@ import secrets
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -90,33 +90,74 @@ def create_user_with_token(
     return user, create_token(db, user, name=token_name)
 
 
-def authenticate_token(db: Session, plaintext: str, *, now: datetime | None = None) -> User | None:
-    """The user owning this live token, or None (unknown, malformed or revoked).
+# Built once (it runs on every request): building it cost more than running it.
+_LIVE_TOKENS = select(ApiToken).where(
+    ApiToken.prefix == bindparam("prefix"), ApiToken.revoked_at.is_(None)
+)
 
-    Candidates are found by their clear prefix; the hashes are compared in constant time.
-    The token's `last_used_at` is updated (flushed) only when it is older than
-    TOKEN_TOUCH_INTERVAL, so most calls change nothing.
-    """
+
+def find_live_token(db: Session, plaintext: str) -> ApiToken | None:
+    """The live token `plaintext` is, with its user loaded (one query), or None (unknown,
+    malformed or revoked). Candidates are found by their clear prefix; the hashes are
+    compared in constant time."""
     if not plaintext.startswith(TOKEN_PREFIX) or len(plaintext) > MAX_TOKEN_LEN:
         return None
     digest = hash_token(plaintext)
-    candidates = db.scalars(
-        select(ApiToken).where(
-            ApiToken.prefix == plaintext[:DISPLAY_PREFIX_LEN],
-            ApiToken.revoked_at.is_(None),
-        )
-    )
+    candidates = db.scalars(_LIVE_TOKENS, {"prefix": plaintext[:DISPLAY_PREFIX_LEN]})
     match: ApiToken | None = None
     for candidate in candidates:
         if hmac.compare_digest(candidate.token_hash, digest):
             match = candidate
+    return match
+
+
+def touch_due(last_used_at: datetime | None, now: datetime) -> bool:
+    """Whether a token last used at `last_used_at` is to be touched: unset, or older than
+    TOKEN_TOUCH_INTERVAL."""
+    return last_used_at is None or now - last_used_at >= TOKEN_TOUCH_INTERVAL
+
+
+def touch_token(db: Session, token: ApiToken, now: datetime) -> None:
+    token.last_used_at = now
+    db.flush()
+
+
+def touch_token_id(db: Session, token_id: int, now: datetime) -> None:
+    db.execute(update(ApiToken).where(ApiToken.id == token_id).values(last_used_at=now))
+
+
+# Checked on every request whose token the API has seen lately (services.api.token_cache):
+# as driver SQL it costs a third of an ORM query. Compiled once per dialect.
+_LIVE_CHECK = text("SELECT 1 FROM api_tokens WHERE id = :token_id AND revoked_at IS NULL")
+_live_check_sql: dict[tuple[str, str], tuple[str, bool]] = {}
+
+
+def token_is_live(db: Session, token_id: int) -> bool:
+    """Whether the token still exists and is not revoked (one indexed lookup)."""
+    conn = db.connection()
+    dialect = conn.dialect
+    key = (dialect.name, dialect.driver)
+    compiled = _live_check_sql.get(key)
+    if compiled is None:
+        c = _LIVE_CHECK.compile(dialect=dialect)
+        compiled = _live_check_sql[key] = (str(c), c.positional)
+    sql, positional = compiled
+    params = (token_id,) if positional else {"token_id": token_id}
+    return conn.exec_driver_sql(sql, params).first() is not None
+
+
+def authenticate_token(db: Session, plaintext: str, *, now: datetime | None = None) -> User | None:
+    """The user owning this live token, or None (see find_live_token).
+
+    The token's `last_used_at` is updated (flushed) only when it is older than
+    TOKEN_TOUCH_INTERVAL, so most calls change nothing.
+    """
+    match = find_live_token(db, plaintext)
     if match is None:
         return None
     now = now or utcnow()
-    last = match.last_used_at
-    if last is None or now - last >= TOKEN_TOUCH_INTERVAL:
-        match.last_used_at = now
-        db.flush()
+    if touch_due(match.last_used_at, now):
+        touch_token(db, match, now)
     return match.user
 
 

@@ -24,13 +24,13 @@ MEDIA_TYPES = {
 
 
 @router.get("/runs/{run_id}/artifacts", response_model=Page[ArtifactPublic])
-def list_run_artifacts(run: OwnedRun, db: SessionDep) -> Page[ArtifactPublic]:
+async def list_run_artifacts(run: OwnedRun, db: SessionDep) -> Page[ArtifactPublic]:
     data = [ArtifactPublic.model_validate(a) for a in artifacts.list_artifacts(db, run_id=run.id)]
     return Page(data=data, count=len(data))
 
 
 @router.get("/artifacts/{artifact_id}", response_model=ArtifactPublic)
-def read_artifact(artifact: OwnedArtifact) -> Artifact:
+async def read_artifact(artifact: OwnedArtifact) -> Artifact:
     return artifact
 
 

@@ -23,7 +23,7 @@ def create_token(body: TokenCreate, user: CurrentUser, db: SessionDep) -> TokenI
 
 
 @router.get("/tokens", response_model=Page[TokenPublic])
-def list_tokens(user: CurrentUser, db: SessionDep) -> Page[TokenPublic]:
+async def list_tokens(user: CurrentUser, db: SessionDep) -> Page[TokenPublic]:
     data = [TokenPublic.model_validate(t) for t in accounts.list_tokens(db, user_id=user.id)]
     return Page(data=data, count=len(data))
 

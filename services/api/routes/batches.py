@@ -163,7 +163,7 @@ def create_batch(
 
 
 @router.get("", response_model=Page[BatchPublic])
-def list_batches(
+async def list_batches(
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
@@ -180,6 +180,6 @@ def list_batches(
 
 
 @router.get("/{batch_id}", response_model=BatchPublic)
-def read_batch(batch: VisibleBatch, db: SessionDep) -> BatchPublic:
+async def read_batch(batch: VisibleBatch, db: SessionDep) -> BatchPublic:
     """The batch with its runs counted by status."""
     return BatchPublic(**_public(db, batch))

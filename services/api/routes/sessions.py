@@ -24,7 +24,7 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
 
 
 @router.get("", response_model=Page[SessionPublic])
-def list_sessions(
+async def list_sessions(
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
@@ -55,7 +55,7 @@ def create_session(body: SessionCreate, user: CurrentUser, db: SessionDep) -> Re
 
 
 @router.get("/{session_id}", response_model=SessionPublic)
-def read_session(session: OwnedSession) -> CaptureSession:
+async def read_session(session: OwnedSession) -> CaptureSession:
     return session
 
 

@@ -17,7 +17,9 @@ router = APIRouter(prefix="/subjects", tags=["subjects"])
 
 
 @router.get("", response_model=Page[SubjectPublic])
-def list_subjects(user: CurrentUser, db: SessionDep, paging: PagingDep) -> Page[SubjectPublic]:
+async def list_subjects(
+    user: CurrentUser, db: SessionDep, paging: PagingDep
+) -> Page[SubjectPublic]:
     page = subjects.list_subjects(db, owner_id=user.id, offset=paging.offset, limit=paging.limit)
     return Page(data=[SubjectPublic.model_validate(s) for s in page.data], count=page.count)
 
@@ -29,7 +31,7 @@ def create_subject(body: SubjectCreate, user: CurrentUser, db: SessionDep) -> Re
 
 
 @router.get("/{subject_id}", response_model=SubjectPublic)
-def read_subject(subject: OwnedSubject) -> Subject:
+async def read_subject(subject: OwnedSubject) -> Subject:
     return subject
 
 

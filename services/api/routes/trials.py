@@ -29,7 +29,7 @@ def _not_busy(trial: Trial) -> None:
 
 
 @router.get("", response_model=Page[TrialPublic])
-def list_trials(
+async def list_trials(
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
@@ -63,7 +63,7 @@ def create_trial(body: TrialCreate, user: CurrentUser, db: SessionDep) -> Respon
 
 
 @router.get("/{trial_id}", response_model=TrialPublic)
-def read_trial(trial: OwnedTrial) -> Trial:
+async def read_trial(trial: OwnedTrial) -> Trial:
     return trial
 
 

@@ -291,6 +291,6 @@ async def put_upload(
 
 
 @router.get("/trials/{trial_id}/uploads", response_model=Page[UploadPublic])
-def list_uploads(trial: OwnedTrial, db: SessionDep) -> Page[UploadPublic]:
+async def list_uploads(trial: OwnedTrial, db: SessionDep) -> Page[UploadPublic]:
     data = [UploadPublic.model_validate(u) for u in capture.list_uploads(db, trial_id=trial.id)]
     return Page(data=data, count=len(data))

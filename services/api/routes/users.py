@@ -15,12 +15,12 @@ router = APIRouter(prefix="/users", tags=["users"])
 
 
 @router.get("/me", response_model=UserPublic)
-def read_me(user: CurrentUser) -> User:
+async def read_me(user: CurrentUser) -> User:
     return user
 
 
 @router.get("", response_model=Page[UserPublic])
-def list_users(admin: AdminUser, db: SessionDep, paging: PagingDep) -> Page[UserPublic]:
+async def list_users(admin: AdminUser, db: SessionDep, paging: PagingDep) -> Page[UserPublic]:
     """Every account (admins only)."""
     count = db.scalar(select(func.count()).select_from(User)) or 0
     rows = db.scalars(select(User).order_by(User.id).offset(paging.offset).limit(paging.limit))

@@ -15,6 +15,7 @@ from services.db.accounts import (
     create_user_with_token,
     list_tokens,
     revoke_token,
+    token_is_live,
 )
 from services.db.errors import ConflictError, FieldValidationError
 from services.db.tables import ApiToken, User
@@ -100,3 +101,11 @@ def test_token_name_is_validated(db: Session, owner: User) -> None:
     with pytest.raises(FieldValidationError) as caught:
         create_token(db, owner, name="  ")
     assert caught.value.field == "name"
+
+
+def test_token_is_live_until_revoked(db: Session, owner: User) -> None:
+    issued = create_token(db, owner, name="dashboard")
+    assert token_is_live(db, issued.token.id)
+    assert revoke_token(db, user_id=owner.id, token_id=issued.token.id)
+    assert not token_is_live(db, issued.token.id)
+    assert not token_is_live(db, issued.token.id + 10_000)
