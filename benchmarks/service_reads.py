@@ -11,6 +11,7 @@ import tempfile
 import time
 from contextlib import ExitStack
 from dataclasses import asdict
+from importlib.util import find_spec
 from pathlib import Path
 from typing import Any
 
@@ -72,6 +73,9 @@ def bench_config(config: ServiceBenchConfig, url: str, paths: dict[str, str]) ->
         "database": url.split(":", 1)[0],
         "broker": "embedded SQLite (kombu sqlalchemy transport)",
         "cpu_count": os.cpu_count(),
+        # what uvicorn's `auto` picks: uvloop/httptools when installed, else asyncio/h11
+        "uvicorn_loop": "uvloop" if find_spec("uvloop") else "asyncio",
+        "uvicorn_http": "httptools" if find_spec("httptools") else "h11",
         "endpoints": paths,
     }
 
