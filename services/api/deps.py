@@ -1,10 +1,12 @@
 """Dependencies shared by the routers: settings, database session, store, dispatcher, the
 current user, paging, and the ownership checks (another user's id answers 404).
 
-A GET's database work is a few short, indexed reads: it runs on the event loop, in an
-autocommit session (no BEGIN/ROLLBACK), with no hop to a thread and back for each dependency
-(that hop cost more than the reads). Other methods, whose transactions may wait on locks,
-run their dependencies' database work on a thread as sync routes do (see `db_call`).
+A GET only reads (a few short, indexed queries) in an autocommit session: no BEGIN/ROLLBACK.
+Each piece of its database work (`db_call`) runs right on the event loop on SQLite, which
+answers in-process, and on a thread on PostgreSQL, where a query waits on the server and the
+loop must go on serving meanwhile. The dependencies and read routes are async, so that is
+the only thread hop a request makes (a plain `def` dependency took one each). Other methods
+run their database work on threads, as sync routes do.
 """
 
 from __future__ import annotations
@@ -51,8 +53,13 @@ async def get_settings_dep(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 
 
-def reads_inline(request: Request) -> bool:
+def reads_only(request: Request) -> bool:
     return request.method in READ_METHODS
+
+
+def reads_on_loop(settings: Settings) -> bool:
+    """Whether a GET's queries run on the event loop: only where the database is a file."""
+    return settings.database_url.startswith("sqlite")
 
 
 async def get_db(request: Request, settings: SettingsDep) -> AsyncIterator[Session]:
@@ -61,12 +68,13 @@ async def get_db(request: Request, settings: SettingsDep) -> AsyncIterator[Sessi
     gate: DbGate = request.app.state.db_gate
     async with gate.held() as lease:
         request.state.db_lease = lease
-        inline = reads_inline(request)
-        session = get_sessionmaker(settings.database_url, autocommit=inline)()
+        reads = reads_only(request)
+        request.state.db_inline = reads and reads_on_loop(settings)
+        session = get_sessionmaker(settings.database_url, autocommit=reads)()
         try:
             yield session
         finally:
-            if inline:
+            if reads:
                 session.close()  # no transaction is open: nothing to roll back, no I/O
             else:
                 # Closing may roll back (I/O): off the loop, on a thread of its own, and to
@@ -79,8 +87,9 @@ SessionDep = Annotated[Session, Depends(get_db)]
 
 
 async def db_call(request: Request, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
-    """`fn(*args, **kwargs)`: right here for a read request, else on a thread."""
-    if reads_inline(request):
+    """`fn(*args, **kwargs)` with this request's session: right here for a GET on SQLite,
+    else on a thread (needs SessionDep resolved first)."""
+    if request.state.db_inline:
         return fn(*args, **kwargs)
     return await anyio.to_thread.run_sync(partial(fn, *args, **kwargs))
 

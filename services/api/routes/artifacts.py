@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, status
+from fastapi import APIRouter, Request, status
 from fastapi.responses import FileResponse
 
-from services.api.deps import OwnedArtifact, OwnedRun, SessionDep, StoreDep
+from services.api.deps import OwnedArtifact, OwnedRun, SessionDep, StoreDep, db_call
 from services.api.errors import ApiError
 from services.api.schemas.artifacts import ArtifactPublic
 from services.api.schemas.common import Page
@@ -24,8 +24,11 @@ MEDIA_TYPES = {
 
 
 @router.get("/runs/{run_id}/artifacts", response_model=Page[ArtifactPublic])
-async def list_run_artifacts(run: OwnedRun, db: SessionDep) -> Page[ArtifactPublic]:
-    data = [ArtifactPublic.model_validate(a) for a in artifacts.list_artifacts(db, run_id=run.id)]
+async def list_run_artifacts(
+    request: Request, run: OwnedRun, db: SessionDep
+) -> Page[ArtifactPublic]:
+    rows = await db_call(request, artifacts.list_artifacts, db, run_id=run.id)
+    data = [ArtifactPublic.model_validate(a) for a in rows]
     return Page(data=data, count=len(data))
 
 

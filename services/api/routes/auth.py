@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response, status
+from fastapi import APIRouter, Request, Response, status
 
-from services.api.deps import CurrentUser, PathId, SessionDep
+from services.api.deps import CurrentUser, PathId, SessionDep, db_call
 from services.api.errors import not_found
 from services.api.schemas.common import Page
 from services.api.schemas.users import TokenCreate, TokenIssued, TokenPublic
@@ -23,8 +23,9 @@ def create_token(body: TokenCreate, user: CurrentUser, db: SessionDep) -> TokenI
 
 
 @router.get("/tokens", response_model=Page[TokenPublic])
-async def list_tokens(user: CurrentUser, db: SessionDep) -> Page[TokenPublic]:
-    data = [TokenPublic.model_validate(t) for t in accounts.list_tokens(db, user_id=user.id)]
+async def list_tokens(request: Request, user: CurrentUser, db: SessionDep) -> Page[TokenPublic]:
+    rows = await db_call(request, accounts.list_tokens, db, user_id=user.id)
+    data = [TokenPublic.model_validate(t) for t in rows]
     return Page(data=data, count=len(data))
 
 

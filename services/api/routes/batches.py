@@ -9,16 +9,18 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, status
+from fastapi import APIRouter, Query, Request, status
 from sqlalchemy import exists, select
 from sqlalchemy.orm import Session
 
 from services.api.deps import (
     CurrentUser,
     DispatcherDep,
+    Paging,
     PagingDep,
     SessionDep,
     VisibleBatch,
+    db_call,
     require_admin_for,
 )
 from services.api.errors import ApiError
@@ -41,7 +43,7 @@ from services.api.schemas.batches import (
 from services.api.schemas.common import Page
 from services.db import batches
 from services.db.paging import created_between, paginate
-from services.db.tables import Batch, CaptureSession, Run, Trial
+from services.db.tables import Batch, CaptureSession, Run, Trial, User
 
 router = APIRouter(prefix="/batches", tags=["batches"])
 
@@ -162,15 +164,8 @@ def create_batch(
     return BatchCreated(**_public(db, batch, skipped=skipped))
 
 
-@router.get("", response_model=Page[BatchPublic])
-async def list_batches(
-    user: CurrentUser,
-    db: SessionDep,
-    paging: PagingDep,
-    all_users: Annotated[bool, Query(description="admins only: every user's batches")] = False,
-) -> Page[BatchPublic]:
+def _page(db: Session, user: User, paging: Paging, all_users: bool) -> Page[BatchPublic]:
     if all_users:
-        require_admin_for(user, "all_users")
         stmt = select(Batch).order_by(Batch.created_at.desc(), Batch.id.desc())
         page = paginate(db, stmt, offset=paging.offset, limit=paging.limit)
     else:
@@ -179,7 +174,20 @@ async def list_batches(
     return Page(data=data, count=page.count)
 
 
+@router.get("", response_model=Page[BatchPublic])
+async def list_batches(
+    request: Request,
+    user: CurrentUser,
+    db: SessionDep,
+    paging: PagingDep,
+    all_users: Annotated[bool, Query(description="admins only: every user's batches")] = False,
+) -> Page[BatchPublic]:
+    if all_users:
+        require_admin_for(user, "all_users")
+    return await db_call(request, _page, db, user, paging, all_users)
+
+
 @router.get("/{batch_id}", response_model=BatchPublic)
-async def read_batch(batch: VisibleBatch, db: SessionDep) -> BatchPublic:
+async def read_batch(request: Request, batch: VisibleBatch, db: SessionDep) -> BatchPublic:
     """The batch with its runs counted by status."""
-    return BatchPublic(**_public(db, batch))
+    return BatchPublic(**await db_call(request, _public, db, batch))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Body, Query, status
+from fastapi import APIRouter, Body, Query, Request, status
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -16,6 +16,7 @@ from services.api.deps import (
     OwnedTrial,
     PagingDep,
     SessionDep,
+    db_call,
 )
 from services.api.errors import ApiError
 from services.api.processing import (
@@ -93,6 +94,7 @@ def process_session(
 
 @router.get("/runs", response_model=Page[RunPublic])
 async def list_runs(
+    request: Request,
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
@@ -103,7 +105,9 @@ async def list_runs(
     created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
 ) -> Page[RunPublic]:
     """The user's runs, newest first, e.g. `?status=failed` or `?batch_id=3`."""
-    page = runs.list_runs(
+    page = await db_call(
+        request,
+        runs.list_runs,
         db,
         owner_id=user.id,
         trial_id=trial_id,
@@ -126,6 +130,7 @@ async def read_run(run: OwnedRun) -> Run:
 
 @router.get("/trials/{trial_id}/runs", response_model=Page[RunPublic])
 async def list_trial_runs(
+    request: Request,
     trial: OwnedTrial,
     user: CurrentUser,
     db: SessionDep,
@@ -136,6 +141,7 @@ async def list_trial_runs(
 ) -> Page[RunPublic]:
     """The trial's runs, newest first (GET /runs?trial_id=..., after the ownership check)."""
     return await list_runs(
+        request,
         user,
         db,
         paging,

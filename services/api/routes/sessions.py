@@ -4,13 +4,20 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.responses import StreamingResponse
 from sqlalchemy import exists, select
 
 from services.api.calibration_check import validate_calibration
 from services.api.cleanup import delete_prefix, session_prefix
-from services.api.deps import CurrentUser, OwnedSession, PagingDep, SessionDep, StoreDep
+from services.api.deps import (
+    CurrentUser,
+    OwnedSession,
+    PagingDep,
+    SessionDep,
+    StoreDep,
+    db_call,
+)
 from services.api.download import session_zip_entries, stream_zip
 from services.api.errors import ApiError
 from services.api.processing import BUSY
@@ -25,6 +32,7 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
 
 @router.get("", response_model=Page[SessionPublic])
 async def list_sessions(
+    request: Request,
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
@@ -32,7 +40,9 @@ async def list_sessions(
     created_after: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
     created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
 ) -> Page[SessionPublic]:
-    page = capture.list_sessions(
+    page = await db_call(
+        request,
+        capture.list_sessions,
         db,
         owner_id=user.id,
         subject_id=subject_id,

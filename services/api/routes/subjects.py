@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response, status
+from fastapi import APIRouter, Request, Response, status
 from sqlalchemy import exists, select
 
-from services.api.deps import CurrentUser, OwnedSubject, PagingDep, SessionDep
+from services.api.deps import CurrentUser, OwnedSubject, PagingDep, SessionDep, db_call
 from services.api.errors import ApiError
 from services.api.responses import commit_response
 from services.api.schemas.common import Page
@@ -18,9 +18,12 @@ router = APIRouter(prefix="/subjects", tags=["subjects"])
 
 @router.get("", response_model=Page[SubjectPublic])
 async def list_subjects(
-    user: CurrentUser, db: SessionDep, paging: PagingDep
+    request: Request, user: CurrentUser, db: SessionDep, paging: PagingDep
 ) -> Page[SubjectPublic]:
-    page = subjects.list_subjects(db, owner_id=user.id, offset=paging.offset, limit=paging.limit)
+    list_ = subjects.list_subjects
+    page = await db_call(
+        request, list_, db, owner_id=user.id, offset=paging.offset, limit=paging.limit
+    )
     return Page(data=[SubjectPublic.model_validate(s) for s in page.data], count=page.count)
 
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 
 from services.api.cleanup import delete_prefix
-from services.api.deps import CurrentUser, OwnedTrial, PagingDep, SessionDep, StoreDep
+from services.api.deps import CurrentUser, OwnedTrial, PagingDep, SessionDep, StoreDep, db_call
 from services.api.errors import ApiError, not_found
 from services.api.processing import BUSY
 from services.api.responses import commit_response
@@ -30,6 +30,7 @@ def _not_busy(trial: Trial) -> None:
 
 @router.get("", response_model=Page[TrialPublic])
 async def list_trials(
+    request: Request,
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
@@ -39,7 +40,9 @@ async def list_trials(
     created_after: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
     created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
 ) -> Page[TrialPublic]:
-    page = capture.list_trials(
+    page = await db_call(
+        request,
+        capture.list_trials,
         db,
         owner_id=user.id,
         session_id=session_id,

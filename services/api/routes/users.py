@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, status
+from fastapi import APIRouter, Request, status
 from sqlalchemy import func, select
+from sqlalchemy.orm import Session
 
-from services.api.deps import AdminUser, CurrentUser, PagingDep, SessionDep
+from services.api.deps import AdminUser, CurrentUser, Paging, PagingDep, SessionDep, db_call
 from services.api.schemas.common import Page
 from services.api.schemas.users import TokenIssued, TokenPublic, UserCreate, UserCreated, UserPublic
 from services.db import accounts
@@ -19,12 +20,18 @@ async def read_me(user: CurrentUser) -> User:
     return user
 
 
-@router.get("", response_model=Page[UserPublic])
-async def list_users(admin: AdminUser, db: SessionDep, paging: PagingDep) -> Page[UserPublic]:
-    """Every account (admins only)."""
+def _users(db: Session, paging: Paging) -> Page[UserPublic]:
     count = db.scalar(select(func.count()).select_from(User)) or 0
     rows = db.scalars(select(User).order_by(User.id).offset(paging.offset).limit(paging.limit))
     return Page(data=[UserPublic.model_validate(u) for u in rows], count=count)
+
+
+@router.get("", response_model=Page[UserPublic])
+async def list_users(
+    request: Request, admin: AdminUser, db: SessionDep, paging: PagingDep
+) -> Page[UserPublic]:
+    """Every account (admins only)."""
+    return await db_call(request, _users, db, paging)
 
 
 @router.post("", response_model=UserCreated, status_code=status.HTTP_201_CREATED)
