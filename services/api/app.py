@@ -88,6 +88,10 @@ def create_app(
         docs_url=None,
         redoc_url=None,
         lifespan=lifespan,
+        # FastAPI's native telemetry takes opentelemetry-api 1.46's deferred logger provider
+        # (moved to opentelemetry.logs) for a configured one, and so instrumented every
+        # request with no SDK to send to. Tracing and metrics still turn on with a provider.
+        telemetry={"logs": False},
     )
     app.state.settings = settings
     app.state.db_gate = DbGate()
