@@ -202,6 +202,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument(
         "--reads-only", action="store_true", help="only the read path: no worker, no upload"
     )
+    parser.add_argument(
+        "--api-processes", default=None, help="comma-separated, e.g. 1 (default: 1,2)"
+    )
     args = parser.parse_args(argv)
     config = ServiceBenchConfig.quick_config() if args.quick else ServiceBenchConfig()
     config = replace(
@@ -211,6 +214,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         api_cpus=args.api_cpus,
         client_cpus=args.client_cpus,
     )
+    if args.api_processes:
+        processes = tuple(int(n) for n in args.api_processes.split(","))
+        config = replace(config, api_processes=processes)
     t0 = time.perf_counter()
 
     def progress(msg: str) -> None:
