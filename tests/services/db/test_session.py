@@ -58,3 +58,28 @@ def test_session_scope_commits_or_rolls_back(database_url: str) -> None:
     dispose_engines(database_url)
     with session_scope(database_url) as db:
         assert db.scalar(select(text("1"))) == 1
+
+
+def test_a_pooled_connection_the_server_dropped_is_replaced(
+    database_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No pre-ping at every checkout: an idle connection is pinged, and a dead one replaced."""
+    if not database_url.startswith("postgresql"):
+        pytest.skip("SQLite has no server to drop a connection")
+    from services.db import engine as engine_module
+
+    monkeypatch.setattr(engine_module, "PING_IDLE_S", 0.0)
+    engine = make_engine(database_url, pool_size=1, max_overflow=0)
+    try:
+        with engine.connect() as conn:
+            pid = conn.execute(text("SELECT pg_backend_pid()")).scalar()
+        admin = make_engine(database_url)
+        try:
+            with admin.connect() as conn:
+                conn.execute(text("SELECT pg_terminate_backend(:pid)"), {"pid": pid})
+        finally:
+            admin.dispose()
+        with engine.connect() as conn:  # the pooled one is dead: pinged, dropped, replaced
+            assert conn.execute(text("SELECT pg_backend_pid()")).scalar() != pid
+    finally:
+        engine.dispose()
