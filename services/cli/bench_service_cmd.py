@@ -36,6 +36,9 @@ def service(
     client_cpus: Annotated[
         str | None, typer.Option(help="Pin the load generator to these CPUs (e.g. 0).")
     ] = None,
+    api_processes: Annotated[
+        str, typer.Option(help="API process counts to measure the reads against, e.g. 1.")
+    ] = "1,2",
 ) -> None:
     """GET latency at 50/200 clients, DB-backed GETs/s and 200 dashboards polling at 1 Hz
     (open loop), 1 GB upload MB/s and API peak RSS, queue overhead per trial and batch
@@ -45,7 +48,13 @@ def service(
     from benchmarks.service_stack import ServiceBenchConfig
 
     config = ServiceBenchConfig.quick_config() if quick else ServiceBenchConfig()
-    config = replace(config, postgres_server=postgres, api_cpus=api_cpus, client_cpus=client_cpus)
+    config = replace(
+        config,
+        postgres_server=postgres,
+        api_cpus=api_cpus,
+        client_cpus=client_cpus,
+        api_processes=tuple(int(n) for n in api_processes.split(",")),
+    )
     with console.status("starting a local API and worker") as status:
         if reads_only:
             result = run_reads(config, progress=lambda msg: status.update(msg))
