@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response, status
+from fastapi import APIRouter, Request, Response, status
 from sqlalchemy import exists, select
 
-from services.api.deps import CurrentUser, OwnedSubject, PagingDep, SessionDep
+from services.api.deps import CurrentUser, OwnedSubject, PagingDep, SessionDep, db_call
 from services.api.errors import ApiError
 from services.api.responses import commit_response
 from services.api.schemas.common import Page
@@ -17,8 +17,13 @@ router = APIRouter(prefix="/subjects", tags=["subjects"])
 
 
 @router.get("", response_model=Page[SubjectPublic])
-def list_subjects(user: CurrentUser, db: SessionDep, paging: PagingDep) -> Page[SubjectPublic]:
-    page = subjects.list_subjects(db, owner_id=user.id, offset=paging.offset, limit=paging.limit)
+async def list_subjects(
+    request: Request, user: CurrentUser, db: SessionDep, paging: PagingDep
+) -> Page[SubjectPublic]:
+    list_ = subjects.list_subjects
+    page = await db_call(
+        request, list_, db, owner_id=user.id, offset=paging.offset, limit=paging.limit
+    )
     return Page(data=[SubjectPublic.model_validate(s) for s in page.data], count=page.count)
 
 
@@ -29,7 +34,7 @@ def create_subject(body: SubjectCreate, user: CurrentUser, db: SessionDep) -> Re
 
 
 @router.get("/{subject_id}", response_model=SubjectPublic)
-def read_subject(subject: OwnedSubject) -> Subject:
+async def read_subject(subject: OwnedSubject) -> Subject:
     return subject
 
 

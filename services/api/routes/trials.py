@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 
 from services.api.cleanup import delete_prefix
-from services.api.deps import CurrentUser, OwnedTrial, PagingDep, SessionDep, StoreDep
+from services.api.deps import CurrentUser, OwnedTrial, PagingDep, SessionDep, StoreDep, db_call
 from services.api.errors import ApiError, not_found
 from services.api.processing import BUSY
 from services.api.responses import commit_response
@@ -29,7 +29,8 @@ def _not_busy(trial: Trial) -> None:
 
 
 @router.get("", response_model=Page[TrialPublic])
-def list_trials(
+async def list_trials(
+    request: Request,
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
@@ -39,7 +40,9 @@ def list_trials(
     created_after: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
     created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
 ) -> Page[TrialPublic]:
-    page = capture.list_trials(
+    page = await db_call(
+        request,
+        capture.list_trials,
         db,
         owner_id=user.id,
         session_id=session_id,
@@ -63,7 +66,7 @@ def create_trial(body: TrialCreate, user: CurrentUser, db: SessionDep) -> Respon
 
 
 @router.get("/{trial_id}", response_model=TrialPublic)
-def read_trial(trial: OwnedTrial) -> Trial:
+async def read_trial(trial: OwnedTrial) -> Trial:
     return trial
 
 
