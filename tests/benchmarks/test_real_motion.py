@@ -41,7 +41,7 @@ def test_recorded_motion_is_scored_per_enhancer_and_held_out_where_the_card_says
     add_markers(model, markerset_path("cmu"))
     scale_uniformly(model, 1.05)
     c3d = _write_c3d(tmp_path / "squat.c3d", marker_positions(model, _truth(), _cmu_names(), RATE))
-    names = ("opencap-v0.3", "markerflow-lstm")
+    names = ("markerflow-lstm",)  # v0.3's "not ours: null" is test_the_cards_say_what_...'s
     enhancers = load_enhancers(EnhancersBenchConfig(enhancers=names))
     config = RealMotionConfig(c3d_files=(str(c3d),), window_s=1.0, skip_s=0.5)
     rows = run(config, enhancers, set(names), tmp_path / "work")
@@ -52,8 +52,6 @@ def test_recorded_motion_is_scored_per_enhancer_and_held_out_where_the_card_says
         # A squat with 18 mm keypoint noise: a few degrees, as on the synthetic benchmark.
         assert 0.5 < row["rot_mean_deg"] < 10.0 and row["rot_max_deg"] >= row["rot_mean_deg"]
         assert rows[name]["all"]["rot_mean_deg"] == pytest.approx(row["rot_mean_deg"])
-    assert rows["opencap-v0.3"]["files"]["squat"]["in_training"] is None
-    assert rows["opencap-v0.3"]["held_out"] is None
     ours = rows["markerflow-lstm"]
     assert ours["files"]["squat"]["in_training"] is False  # not among its card's C3D files
     assert ours["held_out"]["rot_mean_deg"] == pytest.approx(ours["all"]["rot_mean_deg"])
