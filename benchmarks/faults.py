@@ -117,7 +117,9 @@ def _start_run_and_wait_for_pose(api: Client, session: Path) -> tuple[int, int]:
     _, _, trial_id = new_trial(api, session)
     run_id = api.process_trial(trial_id)["id"]
     wait_for(lambda: _step(api, run_id, "pose")["status"] == "running", 120, "the pose step")
-    time.sleep(1.0)  # well inside the step
+    # Just inside the step: with a warm worker the stub pose step of this scene can finish
+    # within a second, and a kill after it would find nothing to redeliver.
+    time.sleep(0.2)
     return trial_id, run_id
 
 
