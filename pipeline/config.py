@@ -138,7 +138,10 @@ LIMITS: dict[str, Limits] = {
     "filter.cutoff_hz": Limits(gt=0, le=500, description="Butterworth low-pass cutoff (Hz)"),
     "filter.order": Limits(ge=2, le=16),
     "filter.max_gap_s": Limits(ge=0, le=60),
-    "enhancer.model": Limits(description="a registered enhancer (`markerflow models list`)"),
+    "enhancer.model": Limits(
+        description="'auto' (the measured default for the pose layout) or a registered "
+        "enhancer (`markerflow models list`)"
+    ),
     "enhancer.max_gap_s": Limits(ge=0, le=60),
     "enhancer.min_valid_frames": Limits(ge=1, le=100_000),
     "enhancer.intra_op_threads": Limits(ge=1, le=256),

@@ -37,7 +37,12 @@ from pipeline.markers import (
     feature_set,
 )
 from pipeline.model_assets import registry_errors
-from pipeline.stage_configs import DEFAULT_ENHANCER, DEFAULT_ENHANCERS, EnhancerConfig
+from pipeline.stage_configs import (
+    AUTO_ENHANCER,
+    DEFAULT_ENHANCER,
+    DEFAULT_ENHANCERS,
+    EnhancerConfig,
+)
 from pipeline.subject_limits import HEIGHT_RANGE_M, MASS_RANGE_KG
 from pipeline.trajectories import MarkerTrajectories
 
@@ -120,6 +125,12 @@ def default_enhancer(layout: str | None = None) -> str:
         )
         return DEFAULT_ENHANCER
     return chosen
+
+
+def resolve_enhancer(name: str, layout: str | None = None) -> str:
+    """The enhancer that ``enhancer.model`` = ``name`` runs on keypoints of ``layout``:
+    ``name`` itself, or for AUTO_ENHANCER :func:`default_enhancer` of the layout."""
+    return default_enhancer(layout) if name == AUTO_ENHANCER else name
 
 
 def needed_keypoints(name: str) -> tuple[str, ...]:
@@ -244,15 +255,17 @@ def enhance(
     height_m: float,
     mass_kg: float,
     config: EnhancerConfig | None = None,
+    layout: str | None = None,
 ) -> EnhancementResult:
     """Keypoints ``(T, 20, 3)`` (by name, metres, Y up) -> 43 anatomical markers ``(T, 43, 3)``.
+    ``layout``: the 2D pose layout the keypoints came from, for ``config.model`` 'auto'.
 
     Short keypoint gaps are interpolated; frames still missing a needed keypoint give NaN
     markers, and each valid run of frames is enhanced on its own, because one NaN fed to an
     LSTM poisons every later frame.
     """
     config = config or EnhancerConfig()
-    enhancer = load_enhancer(config.model, config.intra_op_threads)
+    enhancer = load_enhancer(resolve_enhancer(config.model, layout), config.intra_op_threads)
     names = enhancer.keypoints
     _validate(keypoints, names, height_m, mass_kg)
     n_frames = keypoints.n_frames

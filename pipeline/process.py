@@ -33,6 +33,7 @@ from pipeline.opensim.scaling_source import scaling_sources
 from pipeline.outputs import height_path, model_dir, scaled_model_path, trial_dir
 from pipeline.parallel import process_pool, warm_up
 from pipeline.pose.keypoint_files import read_keypoints_npz
+from pipeline.pose.trial_keypoints import pose_layout
 from pipeline.session import Session, TrialSpec
 from pipeline.steps import Plan, Step, StepInputs, plan, role, split_at_session, steps_for
 from pipeline.subject_height import session_height
@@ -125,11 +126,13 @@ def step_enhancement(
     keypoints = read_trc(tdir / "keypoints.trc")
     s = session.subject
     height_m, height = session_height(s.height_m, keypoints, height_path(out), trial.name)
-    res = enhance(keypoints, height_m, s.mass_kg, config.enhancer)
+    layout = pose_layout(out, trial, _cameras(session, config))
+    res = enhance(keypoints, height_m, s.mass_kg, config.enhancer, layout)
     write_trc(tdir / "markers.trc", res.markers.merged(keypoints))
     return {
         "model": res.model,
         "version": res.version,
+        "layout": layout,
         "features": res.features,
         "invalid_frames": int(len(res.invalid_frames)),
         "subject_height": height,
@@ -263,6 +266,8 @@ def process_trial(
     if steps is None:
         steps = steps_for(role(trial.kind))
     run_steps(report, _plan(steps, session, trial, out, config), trial, progress)
+    if "enhancement" in report["steps"]:  # what 'auto' resolved to
+        report["versions"]["enhancer"] = report["steps"]["enhancement"]["model"]
     _write_report(trial_dir(out, trial) / "report.json", report)
     return report
 

@@ -135,10 +135,15 @@ DEFAULT_ENHANCERS: Final[dict[str, str]] = {
 #: DEFAULT_ENHANCERS agrees today); runs store the enhancer they used.
 DEFAULT_ENHANCER: Final[str] = DEFAULT_ENHANCERS["body-25"]
 
+#: ``enhancer.model`` meaning "DEFAULT_ENHANCERS' choice for the layout the pose step gave",
+#: resolved when the enhancement step runs (keypoint uploads only say their layout then).
+AUTO_ENHANCER: Final[str] = "auto"
+
 
 @dataclass(frozen=True)
 class EnhancerConfig:
-    model: str = DEFAULT_ENHANCER
+    #: A registered enhancer, or AUTO_ENHANCER (pipeline.enhancer.resolve_enhancer).
+    model: str = AUTO_ENHANCER
     #: Keypoint gaps up to this long are interpolated (PCHIP) before enhancement.
     max_gap_s: float = 0.2
     #: Fewer valid frames than this is refused: an LSTM needs context.

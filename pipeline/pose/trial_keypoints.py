@@ -14,7 +14,12 @@ from pipeline.config import RunConfig
 from pipeline.errors import PipelineError
 from pipeline.io.atomic import atomic_path
 from pipeline.outputs import trial_dir
-from pipeline.pose.keypoint_files import read_keypoints_npz, read_openpose_json, write_keypoints_npz
+from pipeline.pose.keypoint_files import (
+    inspect_keypoints_npz,
+    read_keypoints_npz,
+    read_openpose_json,
+    write_keypoints_npz,
+)
 from pipeline.pose.keypoint_zip import read_openpose_zip
 from pipeline.pose.layouts import get_layout, to_markerflow
 from pipeline.pose.result import PoseResult
@@ -70,6 +75,17 @@ def step_pose(
         "layout": result.layout.name,
         "warnings": notes,
     }
+
+
+def pose_layout(out: Path, trial: TrialSpec, cameras: tuple[str, ...]) -> str | None:
+    """The 2D layout the pose step gave ``cameras`` of ``trial``; None when they differ (a
+    rig mixing detectors has no one layout to choose an enhancer for)."""
+    pose = trial_dir(out, trial) / "pose"
+    layouts = {inspect_keypoints_npz(pose / f"{c}.npz").layout.name for c in cameras}
+    if len(layouts) > 1:
+        log.warning("trial %s mixes 2D layouts %s", trial.name, sorted(layouts))
+        return None
+    return layouts.pop() if layouts else None
 
 
 def with_trial_fps(result: PoseResult, trial: TrialSpec, camera: str) -> PoseResult:

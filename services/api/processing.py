@@ -21,6 +21,7 @@ from models.registry import load_registry
 from pipeline.config import CameraSelection, RunConfig, select_cameras
 from pipeline.errors import ConfigError, PoseModelError
 from pipeline.pose.cards import get_pose_model, list_pose_models
+from pipeline.stage_configs import AUTO_ENHANCER, DEFAULT_ENHANCER
 from services.api.calibration_check import camera_names
 from services.api.errors import ApiError
 from services.api.schemas.runs import RunOverrides
@@ -44,14 +45,20 @@ def pipeline_version() -> str:
         return "0+unknown"
 
 
-def check_enhancer(name: str, field: str = "enhancer") -> str:
-    """The version of the registered enhancer `name`; 422 listing the known ones if none."""
+def check_enhancer(name: str, field: str = "enhancer") -> str | None:
+    """The version of the registered enhancer `name` (None for 'auto', which the worker
+    resolves from the trial's 2D layout and records when it runs); 422 listing the known ones
+    if none."""
+    if name == AUTO_ENHANCER:
+        return None
     for entry in load_registry().of_kind("enhancer"):
         if entry.name == name:
             return entry.version
     known = sorted(e.name for e in load_registry().of_kind("enhancer"))
     raise ApiError(
-        status.HTTP_422_UNPROCESSABLE_CONTENT, field, f"unknown enhancer {name!r}; known: {known}"
+        status.HTTP_422_UNPROCESSABLE_CONTENT,
+        field,
+        f"unknown enhancer {name!r}; use {AUTO_ENHANCER!r} or one of {known}",
     )
 
 
@@ -110,7 +117,10 @@ def check_pose(name: str, field: str = "pose") -> str:
 def require_models(db: Session, trial: Trial, settings: dict[str, Any]) -> None:
     """422 naming the fetch command when the run's enhancer, or (for a trial with videos) its
     pose model, is not installed on this server: refused now rather than failed later."""
-    enhancer = load_registry().get(settings["enhancer"]["model"], "enhancer")
+    # 'auto' falls back to DEFAULT_ENHANCER when a layout's own choice is not installed.
+    asked = settings["enhancer"]["model"]
+    name = DEFAULT_ENHANCER if asked == AUTO_ENHANCER else asked
+    enhancer = load_registry().get(name, "enhancer")
     if not enhancer.installed():
         raise ApiError(
             status.HTTP_422_UNPROCESSABLE_CONTENT,

@@ -235,6 +235,13 @@ def finish_steps(
     db.flush()
 
 
+def record_enhancer(db: DbSession, run_id: int, name: str, version: str) -> None:
+    """The enhancer the run's enhancement step ran, in its ``model_versions``."""
+    run = require_run(db, run_id)
+    run.model_versions = {**run.model_versions, "enhancer": {"name": name, "version": version}}
+    db.flush()
+
+
 def finish_run_done(db: DbSession, run_id: int, applicable: tuple[StepName, ...]) -> None:
     """The run and (if current) its trial done. A step that does not apply to the trial's kind
     (IK of a static trial, scaling of a dynamic one) is marked done in 0 s."""

@@ -235,6 +235,8 @@ def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None)
         else:
             records.register(db, run_id, StepName(step.main), stored)
             records.finish_steps(db, run_id, steps, seconds)
+            if StepName.ENHANCEMENT in steps:  # what enhancer.model 'auto' resolved to
+                records.record_enhancer(db, run_id, result["model"], result["version"])
     return {"run_id": run_id, "task": name.value, "camera": camera, "seconds": seconds}
 
 

@@ -95,8 +95,9 @@ def matching_trials(db: Session, f: BatchFilter, owner_id: int | None) -> list[T
         stmt, Trial.created_at, created_after=f.created_after, created_before=f.created_before
     )
     if f.enhancer is not None:
+        # The enhancer that ran (the worker records what 'auto' resolved to), not the one asked.
         made_with = (Run.trial_id == Trial.id) & (
-            Run.settings[("enhancer", "model")].as_string() == f.enhancer
+            Run.model_versions[("enhancer", "name")].as_string() == f.enhancer
         )
         stmt = stmt.where(exists().where(made_with))
     return list(db.scalars(stmt.order_by(Trial.id).limit(MAX_BATCH_TRIALS + 1)))

@@ -22,7 +22,7 @@ class BatchFilter(BaseModel):
     created_after: DateTime | None = Field(default=None, description="trial created at/after")
     created_before: DateTime | None = Field(default=None, description="trial created before")
     enhancer: Text | None = Field(
-        default=None, max_length=100, description="trials with any run made with this enhancer"
+        default=None, max_length=100, description="trials with any run that ran this enhancer"
     )
 
 

@@ -13,9 +13,11 @@ def _batch(api: Api, who: Account, body: dict):
 
 
 def _finish(database_url: str, run_id: int) -> None:
-    """Play the worker: run every step and finish the run and its trial."""
+    """Play the worker: run every step, record the enhancer 'auto' ran, and finish the run
+    and its trial."""
     with session_scope(database_url) as db:
         run = db.get_one(Run, run_id)
+        run.model_versions = {"enhancer": {"name": "opencap-v0.3", "version": "0.3"}}
         trial = db.get_one(Trial, run.trial_id)
         capture.set_trial_status(db, trial, TrialStatus.PROCESSING)
         runs.start_run(db, run, worker="w")
@@ -46,7 +48,7 @@ def test_batch_over_ten_trials(
             {
                 "filter": {
                     "session_ids": [s["id"] for s in sessions],
-                    "enhancer": "opencap-v0.3",  # what the first runs used by default
+                    "enhancer": "opencap-v0.3",  # what the first runs' 'auto' ran
                 },
                 "settings": {"filter": {"cutoff_hz": 6.0}},
             },

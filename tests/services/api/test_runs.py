@@ -20,6 +20,9 @@ def _process(api: Api, who: Account, trial_id: int, body: dict | None = None):
     return api.client.post(f"{API}/trials/{trial_id}/process", json=body, headers=who.headers)
 
 
+ENHANCER = {"enhancer": {"model": "opencap-v0.3"}}
+
+
 def test_process_creates_a_run_and_enqueues_it(
     api: Api, alice: Account, dispatcher: RecordingDispatcher
 ) -> None:
@@ -33,10 +36,12 @@ def test_process_creates_a_run_and_enqueues_it(
         filter=FilterConfig(cutoff_hz=8.0), selection=CameraSelection(("cam0", "cam1"))
     )
     assert run["settings"] == expected.to_dict()
-    assert run["settings"]["enhancer"]["model"] == "opencap-v0.3"  # DEFAULT_ENHANCER
+    # 'auto': the worker picks the layout's default enhancer and records it when it runs
+    assert run["settings"]["enhancer"]["model"] == "auto"
     assert run["settings"]["pose"] == {"model": "auto"}
     assert run["settings_hash"] == settings_hash(expected.to_dict())
-    assert run["model_versions"]["enhancer"] == {"name": "opencap-v0.3", "version": "0.3"}
+    assert run["model_versions"]["enhancer"] == {"name": "auto", "version": None}
+
     assert [s["name"] for s in run["steps"]] == [s.value for s in StepName]
     assert all(s["status"] == "pending" for s in run["steps"])
     trial = api.ok(api.client.get(f"{API}/trials/{trial_id}", headers=alice.headers))
@@ -45,6 +50,8 @@ def test_process_creates_a_run_and_enqueues_it(
     again = _process(api, alice, trial_id)
     assert again.status_code == 409 and again.json()["detail"]["field"] == "status"
     assert dispatcher.run_ids == [run["id"]]
+    named = api.ok(_process(api, alice, api.uploaded_trial(alice, session["id"]), ENHANCER), 202)
+    assert named["model_versions"]["enhancer"] == {"name": "opencap-v0.3", "version": "0.3"}
 
 
 def test_process_validates_overrides_and_readiness(

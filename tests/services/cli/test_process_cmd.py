@@ -4,6 +4,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from pipeline.enhancer import default_enhancer
 from pipeline.stage_configs import DEFAULT_ENHANCER
 from pipeline.synthetic.sessions import SessionConfig, write_session
 from services.cli.main import app
@@ -33,7 +34,10 @@ def test_process_from_video_to_kinematics(session_dir: Path, tmp_path: Path) -> 
     for trial in ("static", "squat", "sit_to_stand"):
         report = json.loads((out / trial / "report.json").read_text())
         assert report["status"] == "done"
-        assert report["versions"]["enhancer"] == DEFAULT_ENHANCER
+        # enhancer.model 'auto', resolved from the stub's layout
+        assert report["config"]["enhancer"]["model"] == "auto"
+        assert report["steps"]["enhancement"]["layout"] == "body-25"
+        assert report["versions"]["enhancer"] == default_enhancer("body-25") == DEFAULT_ENHANCER
         assert report["config"]["pose"] == {"model": "stub"}
         # the two dynamic trials ran side by side, sharing the two workers
         assert report["resources"]["ik_workers"] == (2 if trial == "static" else 1)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pipeline.camera import Camera, cameras_to_dict
 from pipeline.config import CameraSelection, RunConfig
-from pipeline.stage_configs import DEFAULT_ENHANCER
+from pipeline.stage_configs import AUTO_ENHANCER
 from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
 from services.db import accounts, capture, runs, subjects
@@ -112,7 +112,7 @@ def queue_run(db, trial: Trial):
         db,
         trial,
         pipeline_version="test",
-        model_versions={"enhancer": {"name": DEFAULT_ENHANCER}},
+        model_versions={"enhancer": {"name": AUTO_ENHANCER, "version": None}},
         settings=SETTINGS,
     )
     capture.set_trial_status(db, trial, TrialStatus.QUEUED)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from pipeline.errors import PipelineError
-from pipeline.stage_configs import DEFAULT_ENHANCER
+from pipeline.stage_configs import AUTO_ENHANCER
 from services.db import capture
 from services.db.engine import session_scope
 from services.db.enums import TrialKind
@@ -51,7 +51,7 @@ def test_a_run_becomes_the_pipeline_inputs(db_url: str, tmp_path: Path) -> None:
     assert all(p.is_file() and p.is_relative_to(store.root) for p in ctx.trial.sources.values())
     assert ctx.out == store.path_for(run_prefix(ids.session_id, walk.trial_id, walk.run_id))
     assert ctx.config.to_dict() == scene.SETTINGS  # the stored config, read back whole
-    assert ctx.config.enhancer.model == DEFAULT_ENHANCER
+    assert ctx.config.enhancer.model == AUTO_ENHANCER
     assert ctx.config.selection.cameras == ("cam0", "cam1")
     assert ctx.session.subject.height_m == pytest.approx(scene.trial("static").subject.height_m)
 

@@ -7,6 +7,7 @@ import json
 import pytest
 from sqlalchemy import select, update
 
+from pipeline.enhancer import default_enhancer
 from pipeline.io.mot import read_mot
 from pipeline.metrics import kinematic_error
 from services.db import runs
@@ -125,6 +126,11 @@ def test_session_canvas_runs_every_step(sqlite_stack: Stack, processed: scene.Se
     report = json.loads(sqlite_stack.store.path_for(report_key).read_text())
     assert report["status"] == "done" and report["trial"] == "jump"
     assert {"pose-cam0", "pose-cam1", "triangulation", "enhancement", "ik"} <= set(report["steps"])
+    # enhancer.model 'auto' was resolved from the stub's BODY_25 keypoints, and recorded
+    ran = {"name": default_enhancer("body-25"), "version": report["steps"]["enhancement"]["version"]}
+    assert report["steps"]["enhancement"]["layout"] == "body-25"
+    assert _run(sqlite_stack.url, jump).model_versions["enhancer"] == ran
+    assert report["versions"]["models"]["enhancer"] == ran
 
 
 def test_retry_resumes_at_the_failed_step_and_duplicates_nothing(
