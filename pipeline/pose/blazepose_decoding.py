@@ -31,16 +31,22 @@ _ANKLE = {"L": 27, "R": 28}
 _HEEL = {"L": 29, "R": 30}
 _FOOT_INDEX = {"L": 31, "R": 32}
 #: The small toe relative to the foot index, in foot lengths (heel to foot index) along the
-#: foot, along its lateral normal and up. Measured on pose2sim's OpenSim model (its
-#: Body25 RSmallToe/RBigToe/RHeel/RAnkle markers in the default pose).
-SMALL_TOE_ALONG: Final = -0.172
-SMALL_TOE_LATERAL: Final = 0.177
-SMALL_TOE_UP: Final = 0.031
+#: foot, along its lateral normal and up: where OpenPose's (Body25's) small toe sits from
+#: BlazePose's foot index, heel and ankle, all placed as Pose2Sim 0.10.49 places them on its
+#: OpenSim model (Markers_Body25.xml's RSmallToe; Markers_BlazePose.xml's foot index, 2.9 cm
+#: behind Body25's big toe: training/placements/blazepose.json). Fitted over synthetic walks
+#: and squats (spread 0.002 / 0.001 / 0.005 foot lengths). Measured from Body25's big toe
+#: instead, as before, the constants were (-0.172, 0.177, 0.031) and a toe derived from a
+#: real foot index landed about 27 mm off.
+SMALL_TOE_ALONG: Final = -0.043
+SMALL_TOE_LATERAL: Final = 0.141
+SMALL_TOE_UP: Final = 0.025
 SMALL_TOE_RULE: Final = (
-    "derived, not detected: SmallToe = FootIndex + L * (-0.172 d + 0.177 n + 0.031 u) on "
+    "derived, not detected: SmallToe = FootIndex + L * (-0.043 d + 0.141 n + 0.025 u) on "
     "BlazePose's x, y, z, with L = |FootIndex - Heel|, d the unit foot axis heel -> foot "
     "index, n the unit lateral normal of the heel/foot-index/ankle plane and u = n x d "
-    "(pose2sim's OpenSim foot); confidence the minimum of its sources'"
+    "(Body25's small toe on pose2sim's OpenSim foot, from BlazePose's foot index); "
+    "confidence the minimum of its sources'"
 )
 
 

@@ -85,18 +85,19 @@ def test_shifted_placement_is_per_subject_and_reproducible() -> None:
 
 
 def test_blazepose_small_toes_are_derived_from_the_placed_foot() -> None:
-    """SMALL_TOE_RULE in 3D: on our own keypoints it lands within a few mm of the true small
-    toe; on BlazePose's placement (its foot index 2.9 cm behind our big toe) it moves with
-    the foot index, as in a real BlazePose run. Nothing else changes."""
+    """SMALL_TOE_RULE in 3D: from BlazePose's placement (its foot index 2.9 cm behind our big
+    toe) it lands within a few mm of the true small toe, as it should on a real BlazePose run;
+    from our own big toe it lands 2-4 cm off, which is what the rule measured from Body25's big
+    toe used to do to real foot indices. Nothing else changes."""
     trial = synthesize_trial("walk", 1_000_000, noise_mm=0.0, duration_s=1.0)
     clean = trial.keypoints_clean
     toes = [KEYPOINTS.index(n) for n in ("RSmallToe", "LSmallToe")]
-    derived = with_derived_small_toes(clean).positions
-    err_mm = 1e3 * np.linalg.norm(derived[:, toes] - clean.positions[:, toes], axis=2)
-    assert err_mm.max() < 5.0
-    others = [i for i in range(len(KEYPOINTS)) if i not in toes]
-    np.testing.assert_array_equal(derived[:, others], clean.positions[:, others])
     placed = placed_keypoints(trial, placement_offsets("blazepose", trial.subject.seed))
     moved = with_derived_small_toes(placed).positions
-    off_mm = 1e3 * np.linalg.norm(moved[:, toes] - clean.positions[:, toes], axis=2)
+    err_mm = 1e3 * np.linalg.norm(moved[:, toes] - clean.positions[:, toes], axis=2)
+    assert err_mm.max() < 5.0
+    others = [i for i in range(len(KEYPOINTS)) if i not in toes]
+    np.testing.assert_array_equal(moved[:, others], placed.positions[:, others])
+    derived = with_derived_small_toes(clean).positions
+    off_mm = 1e3 * np.linalg.norm(derived[:, toes] - clean.positions[:, toes], axis=2)
     assert 15.0 < off_mm.mean() < 40.0
