@@ -1,14 +1,29 @@
 """A subprocess in its own process group, its output appended to a log file: how `bench
-service` and the end-to-end tests run an API or a worker next to themselves."""
+service` and the end-to-end tests run an API or a worker next to themselves. It dies with the
+process that started it, so a bench killed by `timeout` leaves no worker behind to take tasks
+from a shared Redis."""
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import socket
 import subprocess
 from pathlib import Path
 from typing import IO
+
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> None:
+    """In the child, between fork and exec: SIGKILL it when the thread that started it dies
+    (even by kill -9, which runs no cleanup of ours). Linux only; elsewhere a no-op."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    except OSError:
+        return
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 class ProcessExitedError(RuntimeError):
@@ -28,6 +43,7 @@ class LoggedProcess:
             stdout=self._log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            preexec_fn=die_with_parent,  # only a prctl call between fork and exec
         )
 
     @property

@@ -10,7 +10,6 @@ dies with `serve`.
 
 from __future__ import annotations
 
-import ctypes
 import logging
 import os
 import signal
@@ -20,6 +19,7 @@ import time
 from pathlib import Path
 from typing import IO
 
+from services.processes import die_with_parent
 from services.settings import Settings
 from services.worker.app import SAFE_SQLA_TRANSPORT, THREAD_ENV, broker_settings
 from services.worker.queues import Queue
@@ -28,7 +28,6 @@ from services.worker.transport import restore_all
 log = logging.getLogger(__name__)
 
 STOP_GRACE_S = 20.0
-PR_SET_PDEATHSIG = 1
 READY_MARK = " ready."
 
 
@@ -79,16 +78,6 @@ def worker_env(settings: Settings, extra: dict[str, str] | None = None) -> dict[
     env.update({var: "1" for var in THREAD_ENV})
     env.update(extra or {})
     return env
-
-
-def _die_with_parent() -> None:
-    """In the child, before exec: SIGKILL it when the thread that started it dies (serve
-    killed with -9), so no worker outlives serve holding the pidfile. Linux only."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    except OSError:
-        return
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 def _alive(pid: int) -> bool:
@@ -149,7 +138,8 @@ class WorkerProcess:
             stdout=out,
             stderr=subprocess.STDOUT if out is not None else None,
             start_new_session=True,
-            preexec_fn=_die_with_parent,  # only a prctl call between fork and exec
+            # No worker outlives serve (killed with -9) holding the pidfile.
+            preexec_fn=die_with_parent,
         )
         return self
 

@@ -19,6 +19,17 @@ print("child", child.pid, flush=True)
 time.sleep(60)
 """
 
+# A parent (as a bench run under `timeout`) that starts a LoggedProcess child, then waits.
+PARENT = """
+import os, sys, time
+from pathlib import Path
+from services.processes import LoggedProcess
+child = LoggedProcess([sys.executable, "-c", "import time; time.sleep(60)"], dict(os.environ),
+                      Path(sys.argv[1]))
+print("child", child.pid, flush=True)
+time.sleep(60)
+"""
+
 
 def _wait_for_line(proc: LoggedProcess, prefix: str) -> str:
     deadline = time.monotonic() + 20
@@ -58,3 +69,24 @@ def test_an_exited_process_is_reported_with_its_log(tmp_path: Path) -> None:
     with pytest.raises(ProcessExitedError, match=r"the API exited \(3\):\nboom"):
         proc.check_alive("the API")
     proc.stop()
+
+
+def test_a_child_dies_when_its_parent_is_killed(tmp_path: Path) -> None:
+    # kill -9 runs no cleanup in the parent: only the kernel (PR_SET_PDEATHSIG) can end the
+    # child, which would otherwise live on and, as a worker, take tasks from a shared Redis.
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    cmd = [sys.executable, "-c", PARENT, str(tmp_path / "c.log")]
+    parent = LoggedProcess(cmd, env, tmp_path / "p.log")
+    child = int(_wait_for_line(parent, "child ").split()[1])
+    try:
+        assert not _gone(child)
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.proc.wait(timeout=10)
+        deadline = time.monotonic() + 5
+        while not _gone(child) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _gone(child)
+    finally:
+        parent.stop()
+        if not _gone(child):  # the failure above: leave no sleeper behind
+            os.kill(child, signal.SIGKILL)
