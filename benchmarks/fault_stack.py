@@ -21,7 +21,7 @@ import httpx
 from services.client import Client
 from services.db import accounts
 from services.db.engine import session_scope
-from services.processes import LoggedProcess, free_port, pid_alive
+from services.processes import LoggedProcess, die_with_parent, free_port, pid_alive
 from services.settings import Settings
 
 SECRET = "faults-bench-secret-not-the-default"
@@ -46,10 +46,13 @@ def wait_for(check: Callable[[], bool], timeout_s: float, what: str) -> float:
 
 
 class PrivateRedis:
-    """A redis-server of our own (append-only, as production's), to restart at will."""
+    """A redis-server of our own (append-only, as production's), to restart at will; its
+    files in `directory`, so what was queued survives a restart. `fsync_always`: every write
+    on disk before Redis answers, so not even the last second's is lost to a kill."""
 
-    def __init__(self, directory: Path) -> None:
+    def __init__(self, directory: Path, *, fsync_always: bool = False) -> None:
         self.directory = directory
+        self.fsync_always = fsync_always
         self.port = free_port()
         self.proc: subprocess.Popen[bytes] | None = None
 
@@ -60,27 +63,40 @@ class PrivateRedis:
     def start(self) -> None:
         self.directory.mkdir(parents=True, exist_ok=True)
         binary = shutil.which("redis-server") or "/usr/bin/redis-server"
+        cmd = [binary, "--port", str(self.port), "--bind", "127.0.0.1"]
+        cmd += ["--dir", str(self.directory), "--appendonly", "yes", "--save", ""]
+        if self.fsync_always:
+            cmd += ["--appendfsync", "always"]
         self.proc = subprocess.Popen(
-            [
-                binary,
-                "--port",
-                str(self.port),
-                "--dir",
-                str(self.directory),
-                "--appendonly",
-                "yes",
-                "--save",
-                "",
-                "--bind",
-                "127.0.0.1",
-            ],
+            cmd,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
+            preexec_fn=die_with_parent,  # no redis-server outlives a killed bench or test
         )
+        client = self._client()
+        try:
+            wait_for(lambda: _pings(client), 20, "the private redis-server")
+        finally:
+            client.close()
+
+    def _client(self) -> Any:
         import redis
 
-        client = redis.Redis.from_url(self.url, socket_connect_timeout=0.5)
-        wait_for(lambda: _pings(client), 20, "the private redis-server")
+        return redis.Redis.from_url(self.url, socket_connect_timeout=0.5)
+
+    def shutdown(self) -> None:
+        """Stop it as an operator would (SHUTDOWN: it writes its files and exits)."""
+        import redis
+
+        client = self._client()
+        try:
+            client.shutdown()
+        except redis.ConnectionError:
+            pass  # already gone
+        finally:
+            client.close()
+        assert self.proc is not None
+        self.proc.wait(timeout=20)
 
     def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:

@@ -9,10 +9,10 @@ from typing import Any
 
 import pytest
 
+from benchmarks.fault_stack import PrivateRedis
 from benchmarks.queue_overhead import measure_brokers, redis_unreachable
 from benchmarks.service_stack import ServiceBenchConfig
 from services.processes import free_port
-from tests.services.worker.redis_server import RedisServer
 
 # kombu's SQLAlchemy transport models use a loader SQLAlchemy 2.1 deprecates.
 pytestmark = pytest.mark.filterwarnings("ignore:The ``noload`` loader strategy")
@@ -34,7 +34,7 @@ def test_both_brokers_in_one_call(tmp_path: Path) -> None:
     config = ServiceBenchConfig(
         overhead_trials=1, batch_trials=1, seed_sessions=0, duration_s=1.5, timeout_s=180.0
     )
-    redis = RedisServer(tmp_path)
+    redis = PrivateRedis(tmp_path)
     redis.start()
     try:
         result = measure_brokers(config, redis.url)

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 import pytest
 from sqlalchemy import select
 
+from benchmarks.fault_stack import PrivateRedis
 from services.db.engine import session_scope
 from services.db.enums import RunStatus, StepName, StepStatus, TrialKind
 from services.db.tables import Run, RunStep, Trial
@@ -23,7 +24,6 @@ from tests.services.worker.conftest import (
     wait_for,
     wait_runs,
 )
-from tests.services.worker.redis_server import RedisServer
 
 pytestmark = [
     pytest.mark.slow,
@@ -33,9 +33,9 @@ pytestmark = [
 
 
 @pytest.fixture(scope="module")
-def redis_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Stack, RedisServer]]:
+def redis_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Stack, PrivateRedis]]:
     tmp = tmp_path_factory.mktemp("server")
-    redis = RedisServer(tmp)
+    redis = PrivateRedis(tmp, fsync_always=True)
     redis.start()
     try:
         with scratch_database("postgresql", directory=tmp) as url:
@@ -50,7 +50,7 @@ def redis_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Stac
 
 
 def test_a_redis_restart_mid_run_loses_no_queued_work(
-    redis_stack: tuple[Stack, RedisServer],
+    redis_stack: tuple[Stack, PrivateRedis],
 ) -> None:
     stack, redis = redis_stack
     ids = scene.make_session(
