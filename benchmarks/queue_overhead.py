@@ -8,7 +8,9 @@ the difference (`benchmarks.service_queue.measure_overhead`'s schema).
 
 Run: ``python -m benchmarks.queue_overhead [--redis redis://127.0.0.1:6379/11] [--trials 3]``
 (the SQLite broker; with ``--redis``, Redis instead; ``--both``: each in turn). Use a Redis
-database index nobody else uses: the worker's queues live there.
+database index nobody else uses: the worker's queues live there. What an earlier run left in
+them is dropped before the worker starts, and a run refuses to start while another client is
+waiting on those queues (an orphaned worker would take some of the trials).
 """
 
 from __future__ import annotations
@@ -33,9 +35,16 @@ from benchmarks.service_stack import (
     start_worker,
 )
 from services.processes import LoggedProcess
+from services.worker.queues import Queue
 
 EMBEDDED = "embedded"
 REDIS = "redis"
+#: Redis commands a kombu consumer waits in (the worker's main process polls its queues).
+CONSUMER_COMMANDS = frozenset({"brpop", "blpop", "bzpopmin"})
+
+
+class RedisInUseError(RuntimeError):
+    """Another client consumes from the Redis database the benchmark would use."""
 
 
 def redis_unreachable(url: str) -> str | None:
@@ -51,6 +60,37 @@ def redis_unreachable(url: str) -> str | None:
     except redis.RedisError as exc:
         return f"Redis at {url} does not answer: {exc}"
     return None
+
+
+def take_over_redis(url: str) -> int:
+    """Make the Redis database at `url` ours: RedisInUseError when some other client waits on
+    a queue there; else drop every message in the worker's queues, and the unacked ones a
+    worker would restore into them (a killed run's). Returns how many were dropped."""
+    import redis
+    from kombu import Connection
+
+    client = redis.Redis.from_url(url, socket_connect_timeout=2.0, socket_timeout=5.0)
+    try:
+        db = client.connection_pool.connection_kwargs.get("db", 0)
+        waiting = [
+            c
+            for c in client.client_list()
+            if int(c.get("db", -1)) == db and c.get("cmd") in CONSUMER_COMMANDS
+        ]
+    finally:
+        client.close()
+    if waiting:
+        addrs = ", ".join(c.get("addr", "?") for c in waiting)
+        raise RedisInUseError(
+            f"{len(waiting)} client(s) already consume from {url} ({addrs}): an orphaned "
+            "worker? stop it, or use another database index"
+        )
+    with Connection(url) as conn:
+        channel = conn.default_channel
+        dropped = sum(channel.queue_purge(q.value) or 0 for q in Queue)
+        dropped += channel.client.hlen(channel.unacked_key)
+        channel.client.delete(channel.unacked_key, channel.unacked_index_key)
+    return dropped
 
 
 def _clean_env(settings: Any, extra: dict[str, str]) -> dict[str, str]:
@@ -71,8 +111,9 @@ def measure_broker(
 ) -> dict[str, Any]:
     """The queue overhead of `config.overhead_trials` trials (the static one, then dynamic
     ones) on a fresh stack whose broker and results are Redis at `redis_url`, or the embedded
-    SQLite ones when it is None. `measure_overhead`'s dict, plus `broker` and `load_avg` (the
-    machine's 1, 5 and 15 min load averages when it ended)."""
+    SQLite ones when it is None. `measure_overhead`'s dict, plus `broker`, `load_avg` (the
+    machine's 1, 5 and 15 min load averages when it ended) and `stale_dropped` (messages an
+    earlier run left in Redis, see `take_over_redis`)."""
     from services.db.engine import dispose_engines
     from services.db.migrate import upgrade_head
     from services.settings import Settings
@@ -100,6 +141,9 @@ def measure_broker(
             extra["MARKERFLOW_REDIS_URL"] = redis_url
         env = _clean_env(settings, extra)
         broker = REDIS if redis_url else EMBEDDED
+        stale = take_over_redis(redis_url) if redis_url else 0
+        if stale:
+            say(f"queue overhead on the {broker} broker: dropped {stale} stale message(s)")
         say(f"queue overhead on the {broker} broker: starting the API and a worker")
         api, base = start_api(env, tmp)
         procs.append(api)
@@ -111,6 +155,7 @@ def measure_broker(
         with httpx.Client(base_url=base, headers=headers, timeout=60.0) as client:
             result = measure_overhead(client, trials, worker, config)
         result["broker"] = "redis" if redis_url else "embedded SQLite"
+        result["stale_dropped"] = stale
         result["load_avg"] = list(os.getloadavg())
         return result
     finally:
