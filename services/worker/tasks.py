@@ -19,6 +19,7 @@ import logging
 import os
 import socket
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,8 +35,8 @@ from pipeline.steps import Step, StepInputs, by_name
 from services.db.engine import dispose_engines, session_scope
 from services.db.enums import ArtifactKind, StepName
 from services.path_redaction import redact_paths, redact_tree
-from services.settings import get_settings
-from services.storage import LocalArtifactStore
+from services.settings import Settings, get_settings
+from services.storage import ArtifactStore, LocalArtifactStore
 from services.worker import records, warmup
 from services.worker.app import THREAD_ENV, get_worker_settings
 from services.worker.context import RunContext, load_run_context
@@ -141,12 +142,21 @@ def _worker_id(task: Task) -> str:
     return f"{task.request.hostname or socket.gethostname()} pid {os.getpid()}"
 
 
+#: The database URL and the artifact store a task works on.
+Where = tuple[str, ArtifactStore]
+
+
+def _where(settings: Settings) -> Where:
+    return settings.database_url, LocalArtifactStore.from_settings(settings)
+
+
 def _skipped(run_id: int, name: TaskName, why: str) -> dict[str, Any]:
     log.info("%s for run %s skipped: %s", name.value, run_id, why)
     return {"run_id": run_id, "task": name.value, "skipped": why}
 
 
-def _outputs(ctx: RunContext, name: TaskName, camera: str | None) -> list[Output]:
+def outputs(ctx: RunContext, name: TaskName, camera: str | None) -> list[Output]:
+    """The files the task's step writes, and their artifacts."""
     if name not in STEP_OF:
         raise ValueError(f"{name} writes no step outputs")
     step = STEP_OF[name]
@@ -176,21 +186,34 @@ def _compute(ctx: RunContext, name: TaskName, camera: str | None, model: Path | 
     return STEP_OF[name].run(inputs)
 
 
-def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None) -> dict:
-    """Everything a step task does; see the module docstring."""
+#: What computes a step's outputs: the step's own function (a rehearsal passes another).
+Compute = Callable[[RunContext, TaskName, str | None, Path | None], dict]
+
+
+def run_step(
+    task: Task,
+    run_id: int,
+    name: TaskName,
+    camera: str | None = None,
+    *,
+    where: Where | None = None,
+    compute: Compute = _compute,
+) -> dict:
+    """Everything a step task does; see the module docstring. `where`: the database and
+    store (default: the settings'), for services.worker.rehearsal."""
     settings = get_settings()
-    store = LocalArtifactStore.from_settings(settings)
+    url, store = where or _where(settings)
     step = STEP_OF[name]
     steps = STEPS_OF[name]
     worker = _worker_id(task)
     model: Path | None = None
-    with session_scope(settings.database_url) as db:
+    with session_scope(url) as db:
         if records.run_is_finished(db, run_id):
             return _skipped(run_id, name, "the run is already done or failed")
         ctx = load_run_context(db, store, run_id)
         if camera is not None and camera not in ctx.cameras:
             raise PipelineError(f"run {run_id} does not use camera {camera!r}")
-        outs = _outputs(ctx, name, camera)
+        outs = outputs(ctx, name, camera)
         if step.per_camera:
             done = records.outputs_exist(db, store, run_id, outs)
             if done:
@@ -222,13 +245,13 @@ def run_step(task: Task, run_id: int, name: TaskName, camera: str | None = None)
         records.begin(db, run_id, steps, worker=worker, redelivered=again)
 
     start = time.perf_counter()
-    result = _compute(ctx, name, camera, model)
+    result = compute(ctx, name, camera, model)
     seconds = time.perf_counter() - start
     stored = [(o, store.put_file(o.key, o.path)) for o in outs]
     records.write_json(
         records.work_dir(ctx) / "steps" / f"{stem}.json", {"result": result, "seconds": seconds}
     )
-    with session_scope(settings.database_url) as db:
+    with session_scope(url) as db:
         if step.per_camera:
             out, obj = stored[0]
             records.record_pose_camera(db, store, ctx, out, obj, seconds)
@@ -262,12 +285,12 @@ def _report(ctx: RunContext, run: dict[str, Any], seconds: dict[str, Any]) -> di
     }
 
 
-def finalize_run(task: Task, run_id: int) -> dict:
+def finalize_run(task: Task, run_id: int, *, where: Where | None = None) -> dict:
     """Write report.json, mark steps that do not apply to the trial's kind done, and the run
-    and trial done."""
+    and trial done. `where`: as `run_step`'s."""
     settings = get_settings()
-    store = LocalArtifactStore.from_settings(settings)
-    with session_scope(settings.database_url) as db:
+    url, store = where or _where(settings)
+    with session_scope(url) as db:
         if records.run_is_finished(db, run_id):
             return _skipped(run_id, TaskName.FINALIZE, "the run is already done or failed")
         ctx = load_run_context(db, store, run_id)
@@ -286,7 +309,7 @@ def finalize_run(task: Task, run_id: int) -> dict:
     out = records.output(ctx, records.work_dir(ctx) / "report.json", ArtifactKind.REPORT_JSON)
     records.write_json(out.path, redact_tree(_report(ctx, meta, seconds), settings))
     obj = store.put_file(out.key, out.path)
-    with session_scope(settings.database_url) as db:
+    with session_scope(url) as db:
         if records.run_is_finished(db, run_id):
             return _skipped(run_id, TaskName.FINALIZE, "finished meanwhile")
         records.register(db, run_id, needed[-1], [(out, obj)])

@@ -4,8 +4,10 @@ Measured on a 2-core machine, the first task of each pool process took about 0.2
 the next ones: SQLAlchemy configured every ORM mapper on the first query (in each child, as the
 parent never queried), the child created its database engine and its connections to the
 result backend and the broker, and the per-camera step imported its module. Here the parent
-configures the mappers and imports the step modules once before it forks its pool (the
-children inherit them), and each child opens its connections as it starts.
+configures the mappers, imports the step modules and rehearses a static and a dynamic run's
+bookkeeping on a scratch database (services.worker.rehearsal: SQLAlchemy's first use of each
+statement) once before it forks its pool (the children inherit all that), and each child
+opens its connections as it starts.
 """
 
 from __future__ import annotations
@@ -35,6 +37,9 @@ def prepare_parent() -> None:
     configure_mappers()
     for name in STEP_MODULES:
         importlib.import_module(name)
+    from services.worker import rehearsal  # imports the tasks module, which imports this one
+
+    log.info("warm-up: a task's bookkeeping rehearsed in %.2f s", rehearsal.rehearse())
 
 
 def warm_child(app: Celery) -> None:
