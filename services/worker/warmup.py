@@ -6,12 +6,14 @@ parent never queried), the child created its database engine and its connections
 result backend and the broker, and the per-camera step imported its module. Here the parent
 configures the mappers, imports the step modules and rehearses a static and a dynamic run's
 bookkeeping on a scratch database (services.worker.rehearsal: SQLAlchemy's first use of each
-statement) once before it forks its pool (the children inherit all that), and each child
-opens its connections as it starts.
+statement) once before it forks its pool, and freezes what it then holds out of the garbage
+collector's reach (the children inherit all that); each child opens its connections as it
+starts.
 """
 
 from __future__ import annotations
 
+import gc
 import importlib
 import logging
 
@@ -40,6 +42,11 @@ def prepare_parent() -> None:
     from services.worker import rehearsal  # imports the tasks module, which imports this one
 
     log.info("warm-up: a task's bookkeeping rehearsed in %.2f s", rehearsal.rehearse())
+    # Last: every child starts with all the parent holds now. Frozen, it is left out of the
+    # children's garbage collections, whose passes over it otherwise cost time and touched
+    # (so copied) every page of it, and the first run of a fresh pool process paid for that.
+    gc.collect()
+    gc.freeze()
 
 
 def warm_child(app: Celery) -> None:
