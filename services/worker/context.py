@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session as DbSession
 
 from pipeline.camera import cameras_from_dict
@@ -69,18 +69,23 @@ def _source_kind(trial: Trial, uploads: list[Upload]) -> str:
     return "videos" if kinds == {UploadKind.VIDEO} else "keypoints"
 
 
+# Built once: building a statement and its cache key cost about as much as running it.
+_TRIAL_ROWS = (
+    select(Trial, CaptureSession, Subject)
+    .join(CaptureSession, CaptureSession.id == Trial.session_id)
+    .join(Subject, Subject.id == CaptureSession.subject_id)
+    .where(Trial.id == bindparam("trial_id"))
+)
+_UPLOADS = select(Upload).where(Upload.trial_id == bindparam("trial_id"))
+
+
 def load_run_context(db: DbSession, store: ArtifactStore, run_id: int) -> RunContext:
     """Raises NotFoundError if the run is gone, PipelineError if its inputs cannot be run."""
     run = db.get(Run, run_id)
     if run is None:
         raise NotFoundError("run", run_id)
     # One query for the three rows every task needs (each task reads them anew).
-    trial, capture, subject = db.execute(
-        select(Trial, CaptureSession, Subject)
-        .join(CaptureSession, CaptureSession.id == Trial.session_id)
-        .join(Subject, Subject.id == CaptureSession.subject_id)
-        .where(Trial.id == run.trial_id)
-    ).one()
+    trial, capture, subject = db.execute(_TRIAL_ROWS, {"trial_id": run.trial_id}).one()
     if not capture.calibration:
         raise PipelineError(
             f"session {capture.id} has no calibration; upload one before processing"
@@ -95,7 +100,7 @@ def load_run_context(db: DbSession, store: ArtifactStore, run_id: int) -> RunCon
     index = {cam.name: i for i, cam in enumerate(cameras)}
     config = run_config(run.settings, get_settings().ik_workers)
     selected = select_cameras(list(index), config.selection.cameras)
-    uploads = list(db.scalars(select(Upload).where(Upload.trial_id == trial.id)))
+    uploads = list(db.scalars(_UPLOADS, {"trial_id": trial.id}))
     by_camera = {u.camera: u for u in uploads if u.camera in selected}
     missing = [c for c in selected if c not in by_camera]
     if missing:

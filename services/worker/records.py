@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.exc import NoResultFound
 from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import joinedload, selectinload
@@ -107,6 +107,18 @@ def write_json(path: Path, data: dict[str, Any]) -> Path:
 
 # --- reading ------------------------------------------------------------------------------
 
+# Built once, as services.db.runs does: every task runs these twice or more, and building a
+# statement and its cache key cost about as much as running it on SQLite.
+_HELD_RUN = (
+    select(Run)
+    .where(Run.id == bindparam("run_id"))
+    .options(joinedload(Run.trial), selectinload(Run.steps))
+)
+_REGISTERED_KEYS = select(Artifact.storage_key).where(
+    Artifact.run_id == bindparam("run_id"),
+    Artifact.storage_key.in_(bindparam("keys", expanding=True)),
+)
+
 
 def held_run(db: DbSession, run_id: int) -> Run | None:
     """The run with its trial and steps, loaded on the first call in a transaction and held
@@ -114,11 +126,7 @@ def held_run(db: DbSession, run_id: int) -> Run | None:
     unheld, the run and its steps were queried again by every function here.)"""
     held: dict[int, Run | None] = db.info.setdefault(_HELD, {})
     if run_id not in held:
-        held[run_id] = db.scalar(
-            select(Run)
-            .where(Run.id == run_id)
-            .options(joinedload(Run.trial), selectinload(Run.steps))
-        )
+        held[run_id] = db.scalar(_HELD_RUN, {"run_id": run_id})
     return held[run_id]
 
 
@@ -138,13 +146,7 @@ def run_is_finished(db: DbSession, run_id: int) -> bool:
 
 def _present(db: DbSession, store: ArtifactStore, run_id: int, outs: list[Output]) -> list[bool]:
     """For each output: registered, in the store and in the work folder (one query for all)."""
-    keys = set(
-        db.scalars(
-            select(Artifact.storage_key).where(
-                Artifact.run_id == run_id, Artifact.storage_key.in_([o.key for o in outs])
-            )
-        )
-    )
+    keys = set(db.scalars(_REGISTERED_KEYS, {"run_id": run_id, "keys": [o.key for o in outs]}))
     return [o.key in keys and store.exists(o.key) and o.path.is_file() for o in outs]
 
 
