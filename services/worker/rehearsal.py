@@ -23,6 +23,7 @@ from sqlalchemy.exc import SQLAlchemyError
 
 from pipeline.config import CameraSelection, RunConfig
 from pipeline.errors import PipelineError
+from pipeline.stage_configs import DEFAULT_ENHANCER
 from pipeline.steps import role, steps_for
 from services.db import accounts, capture, runs, subjects
 from services.db.base import Base
@@ -81,6 +82,8 @@ def _touch_outputs(ctx: RunContext, name: TaskName, camera: str | None, _: Path 
     for out in tasks.outputs(ctx, name, camera):
         out.path.parent.mkdir(parents=True, exist_ok=True)
         out.path.touch()
+    if name == TaskName.ENHANCEMENT:  # run_step records the enhancer the step names
+        return {"model": DEFAULT_ENHANCER, "version": "rehearsal"}
     return {}
 
 
