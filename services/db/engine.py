@@ -22,6 +22,7 @@ SQLITE_BUSY_TIMEOUT_S = 30
 _lock = threading.Lock()
 _engines: dict[str, Engine] = {}
 _sessionmakers: dict[tuple[str, bool], sessionmaker[Session]] = {}
+_read_engines: dict[str, Engine] = {}
 
 #: A pooled server connection idle this long is pinged before it is handed out, so one that a
 #: restarted server or a firewall dropped is replaced rather than failing a request. Busier
@@ -110,9 +111,18 @@ def get_engine(url: str | None = None) -> Engine:
             engine = _engines[key] = make_engine(key)
             # expire_on_commit=False: objects stay readable after session_scope commits.
             _sessionmakers[key, False] = sessionmaker(bind=engine, expire_on_commit=False)
-            _sessionmakers[key, True] = sessionmaker(
-                bind=_autocommit(engine), expire_on_commit=False
-            )
+            reads = _read_engines[key] = _autocommit(engine)
+            _sessionmakers[key, True] = sessionmaker(bind=reads, expire_on_commit=False)
+    return engine
+
+
+def get_read_engine(url: str | None = None) -> Engine:
+    """`url`'s engine (same pool) in autocommit, for connections that only read."""
+    key = url or get_settings().database_url
+    engine = _read_engines.get(key)  # once a request: no lock when cached
+    if engine is None:
+        get_engine(key)
+        engine = _read_engines[key]
     return engine
 
 
@@ -164,3 +174,4 @@ def dispose_engines(url: str | None = None) -> None:
                 engine.dispose()
             _sessionmakers.pop((key, False), None)
             _sessionmakers.pop((key, True), None)
+            _read_engines.pop(key, None)
