@@ -21,6 +21,7 @@ from services.api.errors import install_error_handlers
 from services.api.health import Health, health_report
 from services.api.input_policy import InputPolicy
 from services.api.openapi_doc import ERROR_RESPONSES, install_openapi
+from services.api.polled_reads import install_polled_reads
 from services.api.processing import pipeline_version
 from services.api.routes import (
     artifacts,
@@ -129,6 +130,8 @@ def create_app(
     static_dir = dashboard_dir or STATIC_DIR
     install_docs(app, static_dir)
     mount_dashboard(app, static_dir)
+    # Innermost: the polled GETs it answers still pass the input policy and get the headers.
+    install_polled_reads(app, API_PREFIX)
     # Added last, so outermost: the policy sees every request first, and every response,
     # the policy's own refusals included, gets the security headers.
     app.add_middleware(
