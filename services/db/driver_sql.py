@@ -61,14 +61,16 @@ class DriverQuery:
             )
         return compiled
 
-    def _processors(self, c: _Compiled, dialect: Dialect, description: Any) -> _Processors:
+    def _processors(self, c: _Compiled, dialect: Dialect, cursor: Any) -> _Processors:
         """Each column's result processor, as SQLAlchemy picks it from the driver's type code
-        (known once the statement has run)."""
+        (known once the statement has run). Read once: psycopg builds `description` anew on
+        every access, which cost as much as the row values."""
         key = (dialect.name, dialect.driver)
         processors = self._processors_by_dialect.get(key)
         if processors is None:
             processors = self._processors_by_dialect[key] = tuple(
-                t.result_processor(dialect, d[1]) for t, d in zip(c.types, description, strict=True)
+                t.result_processor(dialect, d[1])
+                for t, d in zip(c.types, cursor.description, strict=True)
             )
         return processors
 
@@ -83,7 +85,7 @@ class DriverQuery:
             try:
                 cursor.execute(c.sql, args)
                 fetched = cursor.fetchall()
-                processors = self._processors(c, conn.dialect, cursor.description)
+                processors = self._processors(c, conn.dialect, cursor)
             finally:
                 cursor.close()
         except conn.dialect.loaded_dbapi.Error as err:
