@@ -170,8 +170,10 @@ class PolledReads:
         async with self.db_gate.held():
             try:
                 body = work() if self.inline else await anyio.to_thread.run_sync(work)
-            except (DriverReadError, SQLAlchemyError):
-                return PASS  # FastAPI meets the same error and answers it as it always has
+            except (DriverReadError, SQLAlchemyError, ValueError):
+                # A database error, or a row that will not validate or encode: FastAPI meets
+                # the same and answers it as it always has.
+                return PASS
         return body
 
     def _read(self, read: Read, token: CachedToken, row_id: int) -> bytes | None:
