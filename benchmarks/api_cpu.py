@@ -15,6 +15,7 @@ import cProfile
 import json
 import pstats
 import shutil
+import statistics
 import tempfile
 import time
 from collections.abc import Awaitable, Callable
@@ -68,17 +69,28 @@ def asgi_get(app: Any, path: str, token: str) -> Call:
     return call
 
 
-async def cpu_per_get(call: Call, requests: int) -> dict[str, float]:
-    """Mean CPU and wall ms of `requests` GETs, one after another (after a warm-up)."""
+async def cpu_per_get(call: Call, requests: int, blocks: int = 10) -> dict[str, float]:
+    """CPU and wall ms per GET, one GET after another (after a warm-up), over `blocks` blocks
+    of `requests / blocks` GETs: the median block's, and the best block's CPU (the least
+    disturbed by whatever else shares the cores)."""
     for _ in range(20):
         status, body = await call()
         if status != 200:
             raise RuntimeError(f"GET answered {status}: {body[:300]!r}")
-    cpu0, wall0 = time.process_time(), time.perf_counter()
-    for _ in range(requests):
-        await call()
-    cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
-    return {"cpu_ms": cpu / requests * 1e3, "wall_ms": wall / requests * 1e3}
+    per_block = max(1, requests // blocks)
+    cpu_ms: list[float] = []
+    wall_ms: list[float] = []
+    for _ in range(blocks):
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        for _ in range(per_block):
+            await call()
+        cpu_ms.append((time.process_time() - cpu0) / per_block * 1e3)
+        wall_ms.append((time.perf_counter() - wall0) / per_block * 1e3)
+    return {
+        "cpu_ms": statistics.median(cpu_ms),
+        "cpu_ms_best": min(cpu_ms),
+        "wall_ms": statistics.median(wall_ms),
+    }
 
 
 def routes(seeded: Any) -> dict[str, str]:
