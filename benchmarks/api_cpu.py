@@ -132,11 +132,12 @@ def main() -> None:
 
     import uvloop
 
-    from services.api import deps, polled_reads
     from services.api.app import create_app
     from services.queue_contract import RecordingDispatcher
 
     if args.profile:  # every query on this thread too, so that the profile shows them
+        from services.api import deps, polled_reads
+
         deps.reads_on_loop = polled_reads.reads_on_loop = lambda _settings: True
 
     with ExitStack() as scratch:
