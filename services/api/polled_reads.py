@@ -50,6 +50,7 @@ _RUN = TypeAdapter(RunPublic)
 _RUN_PAGE = TypeAdapter(Page[RunPublic])
 _SESSION_PAGE = TypeAdapter(Page[SessionPublic])
 _USER = TypeAdapter(UserPublic)
+JSON = b"application/json"
 
 
 #: FastAPI answers instead: the token is not live (401; its cache entry is dropped there),
@@ -119,6 +120,8 @@ def _bearer(scope: Scope) -> str | None:
 
 
 class PolledReads:
+    """The middleware; its state is the app's own (create_app's), shared with FastAPI's path."""
+
     def __init__(
         self,
         app: ASGIApp,
@@ -179,9 +182,6 @@ class PolledReads:
     def _read(self, read: Read, token: CachedToken, row_id: int) -> bytes | None:
         with get_read_engine(self.settings.database_url).connect() as conn:
             return read(conn, token, row_id)
-
-
-JSON = b"application/json"
 
 
 def _candidate(scope: Scope) -> bool:
