@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 
+from pipeline.stage_configs import DEFAULT_ENHANCER
 from pipeline.synthetic.sessions import SyntheticSession
 from tests.dashboard.conftest import Stack
 from tests.dashboard.helpers import (
@@ -116,6 +117,9 @@ def test_upload_process_review_compare_download(
         return statuses == ["done", "done"]
 
     wait_until(both_done, PROCESS_TIMEOUT_S, "the second run", stack)
+    # each run shows the enhancer that ran, which its enhancer.model 'auto' resolved to
+    enhancers = page.locator("#runs td[data-role=enhancer]").all_inner_texts()
+    assert enhancers == [DEFAULT_ENHANCER] * 2, enhancers
     for box_ in page.locator("input[data-compare-run]").all():
         box_.check()
     page.click("#compare-runs")

@@ -127,7 +127,10 @@ def test_session_canvas_runs_every_step(sqlite_stack: Stack, processed: scene.Se
     assert report["status"] == "done" and report["trial"] == "jump"
     assert {"pose-cam0", "pose-cam1", "triangulation", "enhancement", "ik"} <= set(report["steps"])
     # enhancer.model 'auto' was resolved from the stub's BODY_25 keypoints, and recorded
-    ran = {"name": default_enhancer("body-25"), "version": report["steps"]["enhancement"]["version"]}
+    ran = {
+        "name": default_enhancer("body-25"),
+        "version": report["steps"]["enhancement"]["version"],
+    }
     assert report["steps"]["enhancement"]["layout"] == "body-25"
     assert _run(sqlite_stack.url, jump).model_versions["enhancer"] == ran
     assert report["versions"]["models"]["enhancer"] == ran

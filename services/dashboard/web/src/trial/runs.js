@@ -113,7 +113,8 @@ export function runsPanel(trial, runs, { selectedId, picked, comparing, onCompar
         ),
         h('td', {}, badge(run.status)),
         h('td', { class: 'num' }, `${formatNumber(run.settings?.filter?.cutoff_hz, 1)} Hz`),
-        h('td', {}, run.settings?.enhancer?.model ?? ''),
+        // The enhancer that ran ('auto' resolves when the run's enhancement step runs).
+        h('td', { dataset: { role: 'enhancer' } }, run.model_versions?.enhancer?.name ?? run.settings?.enhancer?.model ?? ''),
         h('td', { class: 'small' }, stepNote(run)),
         h('td', { class: 'small', title: formatDate(run.created_at) }, shortDate(run.created_at)),
       ),
