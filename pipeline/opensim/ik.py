@@ -4,10 +4,12 @@ markerless trials here and the marker-based mocap of pipeline.opensim.mocap alik
 
 :func:`run_ik` loads the marker set's IK setup, fits its tasks to the markers the trial really
 has (dropping and logging the rest), solves on a trimmed copy of the scaled model
-(pipeline.opensim.model.trim_for_ik) and writes to ``out_dir``: ``<name>.trc``, ``<name>.mot``
-(degrees; every coordinate of the scaled model), ``<name>_marker_errors.sto`` (per frame: RMS
-and max distance in metres between experimental and model markers, over the IK markers seen in
-that frame, and their count), ``<name>_ik_setup.xml`` and ``<name>_ik.log``.
+(pipeline.opensim.model.trim_for_ik) from its default pose with the root body (pelvis) fitted
+to the first frame's markers (pipeline.opensim.ik_seed), and writes to ``out_dir``:
+``<name>.trc``, ``<name>.mot`` (degrees; every coordinate of the scaled model),
+``<name>_marker_errors.sto`` (per frame: RMS and max distance in metres between experimental
+and model markers, over the IK markers seen in that frame, and their count),
+``<name>_ik_setup.xml`` and ``<name>_ik.log``.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pipeline.errors import InverseKinematicsError
 from pipeline.io.atomic import write_text_atomic
 from pipeline.io.mot import read_mot, write_mot
 from pipeline.io.trc import write_trc
+from pipeline.opensim.ik_seed import seed_root_pose
 from pipeline.opensim.model import IKModelTrim, load_model, trim_for_ik
 from pipeline.opensim.setup import (
     applied_marker_tasks,
@@ -111,6 +114,9 @@ def run_ik(
         )
         trc = write_trc(out / f"{name}.trc", solved)
         trim = trim_for_ik(model, used, prune=cfg.trim_model, unclamp=cfg.unclamp)
+        first = solved.select(used)
+        if seed_root_pose(model, first.names, first.positions[0]) is None:
+            log.info("%s: IK starts from the model's default root pose", name)
         remaining = {c.getName() for c in model.getCoordinateSet()}
         dropped = drop_absent_ik_tasks(tasks, set(used), remaining, f"IK {name}")
         for task, weight in cfg.task_weights:
