@@ -25,7 +25,7 @@ from __future__ import annotations
 import logging
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -115,7 +115,7 @@ def run_ik_chunked(
         for i, (a, _, stop) in enumerate(spans)
     ]
     with process_pool(len(spans)) as pool:
-        results = list(pool.map(_solve, parts))
+        results = _unwrap(trial, list(pool.map(_solve, parts)))
     stitched = _stitch(trial, spans, results, out, name)
     res = IKResult(
         mot_path=stitched[0],
@@ -136,6 +136,27 @@ def run_ik_chunked(
 def _solve(args: tuple) -> IKResult:
     model_path, part, work, markerset, name, config = args
     return run_ik(model_path, part, work, markerset, name, config)
+
+
+def _unwrap(trial: MarkerTrajectories, results: list[IKResult]) -> list[IKResult]:
+    """Each chunk after the first shifted by whole turns per rotational coordinate to continue
+    the previous one: a chunk solved from its own first frame lands in (-180, 180] deg, where
+    the serial solve (unclamped) may have turned on past 180."""
+    names = results[0].coordinates.names
+    rot = np.array([n not in TRANSLATIONAL_DOFS for n in names])
+    half = 0.5 / trial.rate_hz
+    out = results[:1]
+    for res in results[1:]:
+        prev, cur = out[-1].coordinates, res.coordinates
+        # this chunk's first frame, solved by the previous one too (else its neighbour)
+        same = np.flatnonzero(np.abs(prev.times - cur.times[0]) < half)
+        ref = prev.values[same[0] if same.size else -1]
+        turns = np.where(rot, np.round((ref - cur.values[0]) / 360.0), 0.0)
+        if turns.any():
+            shifted = Coordinates(names, cur.values + 360.0 * turns, cur.times)
+            res = replace(res, coordinates=shifted)
+        out.append(res)
+    return out
 
 
 def _stitch(

@@ -110,3 +110,33 @@ def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
         p.name for p in (tmp_path / "serial").iterdir()
     )
     assert res.log_path.read_text().count("--- chunk") == 3
+
+
+@pytest.mark.slow
+def test_a_subject_facing_away_is_solved_and_stitched(tmp_path: Path) -> None:
+    lstm, body25 = markerset_files("lstm"), markerset_files("body25")
+    model = scale_uniformly(add_markers(load_model(lstm.model), lstm.markers, body25.markers), 1.05)
+    model_path = tmp_path / "model.osim"
+    model.printToXML(str(model_path))
+    walk = _walk(120)
+    heading = walk.values.copy()
+    heading[:, walk.names.index("pelvis_rotation")] += 176.0  # turns on past 180 deg
+    truth = Coordinates(walk.names, heading, walk.times)
+    names = ANATOMICAL_MARKERS + tuple("CHip" if k == ROOT else k for k in KEYPOINTS)
+    traj = marker_positions(model, truth, names, 60.0)
+    trial = MarkerTrajectories(ANATOMICAL_MARKERS + KEYPOINTS, traj.positions, 60.0, traj.times)
+    cfg = IKConfig(opensim_log_level="error")
+
+    serial = run_ik(model_path, trial, tmp_path / "serial", name="away", config=cfg)
+    one = ChunkConfig(overlap_frames=1)
+    chunked = run_ik_chunked(
+        model_path, trial, tmp_path / "chunked", name="away", config=cfg, workers=3, chunks=one
+    )
+    assert chunked.spans[2][0] == 80
+    # Started from the default heading, the last chunk's first frame (80) assembled into a
+    # wrong minimum (75 mm RMS, a listed pelvis and the legs compensating) and stayed there.
+    assert chunked.result.marker_rms_m.max() < 1e-4
+    # and it lands in (-180, 180] deg, a whole turn from the serial solve's 182.9 deg
+    diff = np.abs(chunked.result.coordinates.values - serial.coordinates.values).max()
+    assert diff < 0.05
+    assert chunked.stitch_max_deg < 0.05
