@@ -48,7 +48,7 @@ ALGORITHMS = {
     "triangulation": "weighted-dlt-2",  # adaptive threshold, flagged not dropped, L/R fix
     "filtering": "butterworth-zero-phase-1",
     "process": "process-2",  # scaling without a static trial, or on a short one
-    "ik": "opensim-ik-1e-8-chunked-1",
+    "ik": "opensim-ik-1e-8-chunked-2",  # pelvis seeded, 1-frame overlap, whole turns unwrapped
 }
 log = logging.getLogger(__name__)
 

@@ -1,12 +1,17 @@
-"""Inverse kinematics on every core: a trial cut into overlapping chunks, solved in parallel
-processes and stitched back into one result.
+"""Inverse kinematics on every core: a trial cut into chunks, solved in parallel processes and
+stitched back into one result.
 
 OpenSim solves IK frame by frame, each frame starting from the previous one's solution; the
-first frame of a chunk starts from the model's default pose instead, and is assembled from
-there. Chunk ``i > 0`` therefore starts ``overlap_frames`` before the first frame it keeps:
-those warm-up frames are solved, compared with the previous chunk's solution of the same
-frames (``stitch_max_deg``) and dropped. Chunks are sized so that every process solves about
-the same number of frames.
+first frame of a chunk starts instead from the model's default pose with the pelvis fitted to
+that frame's markers (pipeline.opensim.ik_seed). At the default accuracy that lands where the
+warm-started serial solve does: every frame of the real sample solved that way agrees with the
+serial solve within 0.0024 deg on every DOF, and costs about one warm frame (20-40 ms). So
+chunk ``i > 0`` starts only ``overlap_frames`` (1) before the first frame it keeps: that frame
+is compared with the previous chunk's solution of it (``stitch_max_deg``) and dropped; 10 cost
+~10% of a 2-chunk solve of the sample's 98 frames and changed the result by < 0.003 deg. A
+chunk is then shifted by whole turns per rotational coordinate to continue the previous one
+(it lands in (-180, 180] deg; the serial solve may have turned on past 180). Chunks are sized
+so that every process solves about the same number of frames.
 
 How close the stitched result is to a serial solve depends on the solver converging: at the
 default accuracy (1e-8, pipeline.stage_configs.IKConfig) every DOF agrees to ~0.001 deg (at 1e-7
@@ -46,7 +51,7 @@ class ChunkConfig:
     """``overlap_frames``: warm-up frames solved before each chunk after the first;
     ``min_chunk_frames``: below that many kept frames per chunk, fewer chunks are used."""
 
-    overlap_frames: int = 10
+    overlap_frames: int = 1
     min_chunk_frames: int = 20
 
 

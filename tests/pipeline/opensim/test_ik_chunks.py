@@ -76,7 +76,7 @@ def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
     )
     traj = marker_positions(marked, truth, names, 60.0)
     pos = traj.positions + np.random.default_rng(1).normal(0, 0.004, traj.positions.shape)
-    pos[70:75, :10] = np.nan  # a gap across the chunk boundary
+    pos[48:53, :10] = np.nan  # a gap across chunk 1's start (frame 50, kept from 51)
     trial = MarkerTrajectories(ANATOMICAL_MARKERS + KEYPOINTS, pos, 60.0, traj.times)
     # Stitching is exact when the solver converges. At the setups' 1e-5 it stops early in the
     # arms' flat directions and the result depends on the frame IK started from; at 1e-7 the
@@ -88,7 +88,7 @@ def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
         model_path, trial, tmp_path / "chunked", name="walk", config=cfg, workers=3
     )
     res = chunked.result
-    assert len(chunked.spans) == 3
+    assert [a for a, _, _ in chunked.spans] == [0, 50, 100]
     assert res.coordinates.names == serial.coordinates.names
     np.testing.assert_allclose(res.coordinates.times, serial.coordinates.times, atol=1e-6)
     diff = np.abs(res.coordinates.values - serial.coordinates.values).max(axis=0)
