@@ -18,7 +18,11 @@ kinematics on the same keypoints (benchmarks.pose2sim_run), ``pose2sim_seconds``
 stages). Also the CLI's start-up and OpenSim's model loading, the fixed costs of ``process``.
 
 Timings share the machine with whatever else runs: ratios from one run are side by side, but
-on a loaded machine the IK speed-up is bounded by the cores actually free (see ``load_avg``).
+on a loaded machine the IK speed-up is bounded by the cores actually free. ``load_avg`` hints
+at that; ``parallel_cpu_n_vs_1`` measures it, before each repeat's IK: the CPU seconds
+``ik_workers`` busy processes of the IK pool got together over what one got alone, in the same
+wall time (2.0 on two free cores; about 1.0 on a shared 2-core machine whose other users keep
+it busy, where no IK speed-up is possible).
 """
 
 from __future__ import annotations
@@ -208,6 +212,25 @@ def _start_pool() -> None:
         pool.submit(os.getpid).result()  # returns once the server has preloaded and forked
 
 
+def _spin(seconds: float) -> float:
+    """CPU seconds this process gets while busy for ``seconds`` of wall time."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    while time.perf_counter() - t0 < seconds:
+        pass
+    return time.process_time() - c0
+
+
+def parallel_cpu(workers: int, seconds: float = 0.5) -> float:
+    """CPU ``workers`` busy pool processes get together over what one gets alone."""
+    from pipeline.parallel import process_pool
+
+    with process_pool(workers) as pool:
+        list(pool.map(_spin, [0.0] * workers))  # every process started before timing
+        one = pool.submit(_spin, seconds).result()
+        together = sum(pool.map(_spin, [seconds] * workers))
+    return together / one
+
+
 def _median(rows: list[dict[str, float]]) -> dict[str, float]:
     return {k: statistics.median(r[k] for r in rows) for k in rows[0]}
 
@@ -240,9 +263,10 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
         # while pose and sync run); timed apart, so the IK timings are of a warm pool.
         _, pool_start = _timed(_start_pool)
         load_start = os.getloadavg()
-        mf_rows, p2s_rows, details = [], [], []
+        mf_rows, p2s_rows, details, parallel = [], [], [], []
         for i in range(config.repeats):
             say(f"repeat {i + 1}/{config.repeats}: markerflow")
+            parallel.append(parallel_cpu(config.ik_workers))
             res = markerflow_once(session, tmp / f"mf{i}", config.ik_workers)
             mf_rows.append(res["seconds"])
             details.append({k: v for k, v in res.items() if k != "seconds"})
@@ -267,6 +291,8 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
             "seconds_per_repeat": mf_rows,
             "post_pose_over_ik": post_pose / s["ik_n_cores"],
             "ik_speedup_2_vs_1_cores": s["ik_1_core"] / s["ik_n_cores"],
+            "parallel_cpu_n_vs_1": statistics.median(parallel),
+            "parallel_cpu_per_repeat": parallel,
             "markerflow_seconds": same_stages,
             "cli_startup_s": startup,
             "ik_pool_start_s": pool_start,
@@ -304,7 +330,8 @@ def summary(result: dict[str, Any]) -> str:
         f"post_pose_over_ik: {result['post_pose_over_ik']:.2f}",
         f"ik_speedup_2_vs_1_cores: {result['ik_speedup_2_vs_1_cores']:.2f} "
         f"({result['ik_workers']} workers; load average {result['load_avg']['start'][0]:.1f} "
-        f"on {result['cpu_count']} cores)",
+        f"on {result['cpu_count']} cores; {result['ik_workers']} busy processes got "
+        f"{result['parallel_cpu_n_vs_1']:.2f}x one's CPU)",
         "markerflow (triangulation + enhancement + scaling + IK): "
         f"{result['markerflow_seconds']:.2f} s",
         f"CLI start-up: {result['cli_startup_s']:.2f} s",
