@@ -115,8 +115,7 @@ def run_ik(
         trc = write_trc(out / f"{name}.trc", solved)
         trim = trim_for_ik(model, used, prune=cfg.trim_model, unclamp=cfg.unclamp)
         first = solved.select(used)
-        if seed_root_pose(model, first.names, first.positions[0]) is None:
-            log.info("%s: IK starts from the model's default root pose", name)
+        seed_root_pose(model, first.names, first.positions[0])  # None: the default pose
         remaining = {c.getName() for c in model.getCoordinateSet()}
         dropped = drop_absent_ik_tasks(tasks, set(used), remaining, f"IK {name}")
         for task, weight in cfg.task_weights:

@@ -35,6 +35,7 @@ def seed_root_pose(
     the markers ``names``; the values set, or None (nothing changed) when it cannot."""
     root = _root_joint(model)
     if root is None:
+        log.debug("IK seed: the root joint is not a six-axis CustomJoint, not seeded")
         return None
     joint, rot_axes, trans_axes = root
     body = joint.getChildFrame().findBaseFrame().getName()
