@@ -5,10 +5,11 @@ OpenSim solves IK frame by frame, each frame starting from the previous one's so
 first frame of a chunk starts instead from the model's default pose with the pelvis fitted to
 that frame's markers (pipeline.opensim.ik_seed). At the default accuracy that lands where the
 warm-started serial solve does: every frame of the real sample solved that way agrees with the
-serial solve within 0.0024 deg on every DOF, and costs about one warm frame (20-40 ms). So
-chunk ``i > 0`` starts only ``overlap_frames`` (1) before the first frame it keeps: that frame
-is compared with the previous chunk's solution of it (``stitch_max_deg``) and dropped; 10 cost
-~10% of a 2-chunk solve of the sample's 98 frames and changed the result by < 0.003 deg. A
+serial solve within 0.0024 deg on every DOF, and costs about one warm frame (16-19 ms of
+solver CPU against 12-20 ms). So chunk ``i > 0`` starts only ``overlap_frames`` (1) before the
+first frame it keeps: that frame is compared with the previous chunk's solution of it
+(``stitch_max_deg``) and dropped; 10 cost ~8% of a 2-chunk solve of the sample's 98 frames
+(54 frames a chunk, not 50) and changed the result by < 0.003 deg. A
 chunk is then shifted by whole turns per rotational coordinate to continue the previous one
 (it lands in (-180, 180] deg; the serial solve may have turned on past 180). Chunks are sized
 so that every process solves about the same number of frames.
