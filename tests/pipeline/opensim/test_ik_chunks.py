@@ -9,8 +9,8 @@ import pytest
 
 from pipeline.io.mot import read_mot
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, ROOT, TRANSLATIONAL_DOFS
-from pipeline.opensim.ik import run_ik
-from pipeline.opensim.ik_chunks import ChunkConfig, chunk_spans, run_ik_chunked
+from pipeline.opensim.ik import IKResult, run_ik
+from pipeline.opensim.ik_chunks import ChunkConfig, _unwrap, chunk_spans, run_ik_chunked
 from pipeline.opensim.model import add_markers, load_model, marker_positions, scale_uniformly
 from pipeline.opensim.setup import markerset_files
 from pipeline.stage_configs import IKConfig
@@ -38,6 +38,26 @@ def test_a_short_trial_is_one_chunk() -> None:
     assert chunk_spans(30, 2) == [(0, 0, 30)]
     with pytest.raises(ValueError, match="ik_workers must be 1 or more"):
         chunk_spans(100, 0)
+
+
+def _result(values: list[list[float]], first: int) -> IKResult:
+    t = (first + np.arange(len(values))) / 60.0
+    coords = Coordinates(("pelvis_rotation", "pelvis_tx"), np.array(values, float), t)
+    none = np.zeros(len(values))
+    p = Path("unused")
+    return IKResult(p, p, coords, none, none, 0.0, (), (), (), p)
+
+
+def test_a_chunk_is_shifted_by_whole_turns_to_continue_the_previous_one() -> None:
+    trial = MarkerTrajectories(("m",), np.zeros((6, 1, 3)), 60.0, np.arange(6) / 60.0)
+    prev = _result([[178.0, 361.0], [179.5, 362.0], [181.0, 363.0]], 0)  # turned past 180
+    cur = _result([[-178.9, 363.0], [-177.0, 364.0], [-175.0, 365.0]], 2)  # from frame 2
+    out = _unwrap(trial, [prev, cur])
+    assert out[0] is prev
+    np.testing.assert_allclose(out[1].coordinates.column("pelvis_rotation"), [181.1, 183, 185])
+    np.testing.assert_array_equal(out[1].coordinates.column("pelvis_tx"), [363, 364, 365])
+    again = _unwrap(trial, [prev, _result([[-178.8, 363.0]], 3)])  # no frame in common
+    assert again[1].coordinates.column("pelvis_rotation")[0] == pytest.approx(181.2)
 
 
 def _walk(n: int, rate_hz: float = 60.0) -> Coordinates:
