@@ -19,7 +19,7 @@ stages). Also the CLI's start-up and OpenSim's model loading, the fixed costs of
 
 Timings share the machine with whatever else runs: ratios from one run are side by side, but
 on a loaded machine the IK speed-up is bounded by the cores actually free. ``load_avg`` hints
-at that; ``parallel_cpu_n_vs_1`` measures it, before each repeat's IK: the CPU seconds
+at that; ``parallel_cpu_n_vs_1`` measures it, just before each repeat's IK: the CPU seconds
 ``ik_workers`` busy processes of the IK pool got together over what one got alone, in the same
 wall time (2.0 on two free cores; about 1.0 on a shared 2-core machine whose other users keep
 it busy, where no IK speed-up is possible).
@@ -170,6 +170,7 @@ def markerflow_once(session: Session, out: Path, ik_workers: int) -> dict[str, A
         shutil.copyfile(ddir / "markers.trc", sdir / "markers.trc")
     (model, window), seconds["scaling"] = _timed(lambda: _scale(session, out, same))
     markers = enhanced_frames_only(read_trc(trial_dir(out, dynamic) / "markers.trc"))
+    parallel = parallel_cpu(ik_workers)  # just before: the free cores change by the second
     one, seconds["ik_1_core"] = _timed(
         lambda: run_ik_chunked(model, markers, out / "ik1", name="kinematics", workers=1)
     )
@@ -187,6 +188,7 @@ def markerflow_once(session: Session, out: Path, ik_workers: int) -> dict[str, A
         "seconds": seconds,
         "frames": int(markers.n_frames),
         "scaling_window": window,
+        "parallel_cpu": parallel,
         "chunks": len(many.spans) or 1,
         "stitch_max_deg": many.stitch_max_deg,
         "ik_max_diff_deg": float(
@@ -266,9 +268,9 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
         mf_rows, p2s_rows, details, parallel = [], [], [], []
         for i in range(config.repeats):
             say(f"repeat {i + 1}/{config.repeats}: markerflow")
-            parallel.append(parallel_cpu(config.ik_workers))
             res = markerflow_once(session, tmp / f"mf{i}", config.ik_workers)
             mf_rows.append(res["seconds"])
+            parallel.append(res.pop("parallel_cpu"))
             details.append({k: v for k, v in res.items() if k != "seconds"})
             if p2s_project is not None:
                 from benchmarks.pose2sim_run import run_pose2sim
