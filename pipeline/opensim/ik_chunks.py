@@ -1,5 +1,5 @@
 """Inverse kinematics on every core: a trial cut into chunks, solved in parallel processes and
-stitched back into one result (the first chunk in this process, the others in a pool's).
+stitched back into one result.
 
 OpenSim solves IK frame by frame, each frame starting from the previous one's solution; the
 first frame of a chunk starts instead from the model's default pose with the pelvis fitted to
@@ -120,11 +120,8 @@ def run_ik_chunked(
         )
         for i, (a, _, stop) in enumerate(spans)
     ]
-    # This process solves the first chunk while the pool's processes solve the rest: one fork
-    # fewer before the last chunk starts, and no core left waiting.
-    with process_pool(len(spans) - 1) as pool:
-        later = pool.map(_solve, parts[1:])  # submitted at once
-        results = _unwrap(trial, [_solve(parts[0]), *later])
+    with process_pool(len(spans)) as pool:
+        results = _unwrap(trial, list(pool.map(_solve, parts)))
     stitched = _stitch(trial, spans, results, out, name)
     res = IKResult(
         mot_path=stitched[0],
