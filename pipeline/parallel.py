@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
@@ -20,9 +21,20 @@ _ONE_THREAD = {
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
 }
-#: "__main__" too, so a child does not import the entry point again (multiprocessing skips
-#: a main module the fork server already holds).
-_PRELOAD = ["__main__", "pipeline.opensim.scaling", "pipeline.process"]
+_PRELOAD = ["pipeline.opensim.scaling", "pipeline.process"]
+#: Top-level packages of ours: those of their modules this process has loaded are preloaded too.
+_OURS = frozenset({"pipeline", "services", "benchmarks", "training"})
+
+
+def _preload() -> list[str]:
+    """What the fork server imports. Each child re-runs the entry-point script (multiprocessing
+    does, for a ``__main__`` run from a file; the server's own "__main__" preload never happens
+    on Python 3.11: ensure_running asks for a "main_path" key that get_preparation_data names
+    "init_main_from_path"), so every module of ours already loaded here is preloaded: the
+    script's imports then cost a child nothing. `markerflow`'s took 0.18-0.27 s a child, on the
+    critical path of every chunked IK."""
+    ours = sorted(n for n in list(sys.modules) if n.split(".")[0] in _OURS)
+    return [*_PRELOAD, *(n for n in ours if n not in _PRELOAD)]
 
 
 def default_workers() -> int:
@@ -49,7 +61,7 @@ def warm_up() -> None:
     from multiprocessing import forkserver
 
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(_PRELOAD)
+    ctx.set_forkserver_preload(_preload())
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
     os.environ.update(_ONE_THREAD)
     try:
@@ -79,7 +91,7 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
         ctx = multiprocessing.get_context("fork")
     elif "forkserver" in methods:
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(_PRELOAD)
+        ctx.set_forkserver_preload(_preload())
     else:
         ctx = multiprocessing.get_context("spawn")
     # The fork server (started on first use) and spawned children copy this environment.
