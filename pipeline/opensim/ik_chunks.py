@@ -1,12 +1,18 @@
-"""Inverse kinematics on every core: a trial cut into overlapping chunks, solved in parallel
-processes and stitched back into one result.
+"""Inverse kinematics on every core: a trial cut into chunks, solved in parallel processes and
+stitched back into one result.
 
 OpenSim solves IK frame by frame, each frame starting from the previous one's solution; the
-first frame of a chunk starts from the model's default pose instead, and is assembled from
-there. Chunk ``i > 0`` therefore starts ``overlap_frames`` before the first frame it keeps:
-those warm-up frames are solved, compared with the previous chunk's solution of the same
-frames (``stitch_max_deg``) and dropped. Chunks are sized so that every process solves about
-the same number of frames.
+first frame of a chunk starts instead from the model's default pose with the pelvis fitted to
+that frame's markers (pipeline.opensim.ik_seed). At the default accuracy that lands where the
+warm-started serial solve does: every frame of the real sample solved that way agrees with the
+serial solve within 0.0024 deg on every DOF, and costs about one warm frame (16-19 ms of
+solver CPU against 12-20 ms). So chunk ``i > 0`` starts only ``overlap_frames`` (1) before the
+first frame it keeps: that frame is compared with the previous chunk's solution of it
+(``stitch_max_deg``) and dropped; 10 cost ~8% of a 2-chunk solve of the sample's 98 frames
+(54 frames a chunk, not 50) and changed the result by < 0.003 deg. A
+chunk is then shifted by whole turns per rotational coordinate to continue the previous one
+(it lands in (-180, 180] deg; the serial solve may have turned on past 180). Chunks are sized
+so that every process solves about the same number of frames.
 
 How close the stitched result is to a serial solve depends on the solver converging: at the
 default accuracy (1e-8, pipeline.stage_configs.IKConfig) every DOF agrees to ~0.001 deg (at 1e-7
@@ -25,7 +31,7 @@ from __future__ import annotations
 import logging
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +52,7 @@ class ChunkConfig:
     """``overlap_frames``: warm-up frames solved before each chunk after the first;
     ``min_chunk_frames``: below that many kept frames per chunk, fewer chunks are used."""
 
-    overlap_frames: int = 10
+    overlap_frames: int = 1
     min_chunk_frames: int = 20
 
 
@@ -115,7 +121,7 @@ def run_ik_chunked(
         for i, (a, _, stop) in enumerate(spans)
     ]
     with process_pool(len(spans)) as pool:
-        results = list(pool.map(_solve, parts))
+        results = _unwrap(trial, list(pool.map(_solve, parts)))
     stitched = _stitch(trial, spans, results, out, name)
     res = IKResult(
         mot_path=stitched[0],
@@ -136,6 +142,27 @@ def run_ik_chunked(
 def _solve(args: tuple) -> IKResult:
     model_path, part, work, markerset, name, config = args
     return run_ik(model_path, part, work, markerset, name, config)
+
+
+def _unwrap(trial: MarkerTrajectories, results: list[IKResult]) -> list[IKResult]:
+    """Each chunk after the first shifted by whole turns per rotational coordinate to continue
+    the previous one: a chunk solved from its own first frame lands in (-180, 180] deg, where
+    the serial solve (unclamped) may have turned on past 180."""
+    names = results[0].coordinates.names
+    rot = np.array([n not in TRANSLATIONAL_DOFS for n in names])
+    half = 0.5 / trial.rate_hz
+    out = results[:1]
+    for res in results[1:]:
+        prev, cur = out[-1].coordinates, res.coordinates
+        # this chunk's first frame, solved by the previous one too (else its neighbour)
+        same = np.flatnonzero(np.abs(prev.times - cur.times[0]) < half)
+        ref = prev.values[same[0] if same.size else -1]
+        turns = np.where(rot, np.round((ref - cur.values[0]) / 360.0), 0.0)
+        if turns.any():
+            shifted = Coordinates(names, cur.values + 360.0 * turns, cur.times)
+            res = replace(res, coordinates=shifted)
+        out.append(res)
+    return out
 
 
 def _stitch(
