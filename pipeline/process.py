@@ -126,7 +126,7 @@ def step_enhancement(
     keypoints = read_trc(tdir / "keypoints.trc")
     s = session.subject
     height_m, height = session_height(s.height_m, keypoints, height_path(out), trial.name)
-    layout = pose_layout(out, trial, _cameras(session, config))
+    layout = pose_layout(out, trial, config.selection.cameras or session.camera_names)
     res = enhance(keypoints, height_m, s.mass_kg, config.enhancer, layout)
     write_trc(tdir / "markers.trc", res.markers.merged(keypoints))
     return {
@@ -266,8 +266,9 @@ def process_trial(
     if steps is None:
         steps = steps_for(role(trial.kind))
     run_steps(report, _plan(steps, session, trial, out, config), trial, progress)
-    if "enhancement" in report["steps"]:  # what 'auto' resolved to
-        report["versions"]["enhancer"] = report["steps"]["enhancement"]["model"]
+    ran = report["steps"].get("enhancement", {}).get("model")
+    if ran:  # what 'auto' resolved to
+        report["versions"]["enhancer"] = ran
     _write_report(trial_dir(out, trial) / "report.json", report)
     return report
 

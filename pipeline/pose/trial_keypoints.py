@@ -4,6 +4,7 @@ made elsewhere (an NPZ, an OpenPose JSON folder or its zip) -> ``pose/<camera>.n
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -77,11 +78,13 @@ def step_pose(
     }
 
 
-def pose_layout(out: Path, trial: TrialSpec, cameras: tuple[str, ...]) -> str | None:
-    """The 2D layout the pose step gave ``cameras`` of ``trial``; None when they differ (a
-    rig mixing detectors has no one layout to choose an enhancer for)."""
+def pose_layout(out: Path, trial: TrialSpec, cameras: Sequence[str]) -> str | None:
+    """The 2D layout the pose step gave those of ``cameras`` it ran for in ``trial``; None
+    when there are none (3D keypoints made elsewhere) or they differ (a rig mixing detectors
+    has no one layout to choose an enhancer for)."""
     pose = trial_dir(out, trial) / "pose"
-    layouts = {inspect_keypoints_npz(pose / f"{c}.npz").layout.name for c in cameras}
+    files = [pose / f"{c}.npz" for c in cameras]
+    layouts = {inspect_keypoints_npz(f).layout.name for f in files if f.is_file()}
     if len(layouts) > 1:
         log.warning("trial %s mixes 2D layouts %s", trial.name, sorted(layouts))
         return None

@@ -213,7 +213,7 @@ def test_flat_run_settings_become_the_whole_nested_config(empty_database_url: st
     from dataclasses import replace
 
     from pipeline.config import CameraSelection, RunConfig
-    from pipeline.stage_configs import FilterConfig, IKConfig
+    from pipeline.stage_configs import EnhancerConfig, FilterConfig, IKConfig
     from services.db.batches import create_batch
     from services.db.runs import settings_hash
     from services.db.tables import Batch, Run
@@ -237,10 +237,12 @@ def test_flat_run_settings_become_the_whole_nested_config(empty_database_url: st
         with Session(engine) as db:
             run = db.get_one(Run, run_id)
             config = RunConfig.from_dict(run.settings)
-            # Filled in with the defaults those runs ran with (IK at 1e-7 then), not today's.
+            # Filled in with the defaults those runs ran with (IK at 1e-7 and the enhancer
+            # named, not 'auto', then), not today's.
             expected = RunConfig(
                 selection=CameraSelection(("cam0", "cam1")),
                 filter=FilterConfig(cutoff_hz=8.0),
+                enhancer=EnhancerConfig(model="opencap-v0.3"),
                 ik=IKConfig(accuracy=1e-7),
             )
             assert config.pose.model == "stub" and config.enhancer.model == "opencap-v0.3"
