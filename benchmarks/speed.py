@@ -88,6 +88,7 @@ def demo_session(
         "version": 1,
         "subject": {"height_m": height_m, "mass_kg": mass_kg, "sex": None},
         "calibration": str(calibration),
+        "sync": "none",  # Pose2Sim's Demo_SinglePerson is hardware-synced
         "trials": [
             {"name": "static", "kind": "static", "keypoints": sources},
             {"name": "demo", "kind": "dynamic", "keypoints": sources},
@@ -151,7 +152,9 @@ def _scale(session: Session, out: Path, whole_trial: bool) -> tuple[Path, str]:
 
 def markerflow_once(session: Session, out: Path, ik_workers: int) -> dict[str, Any]:
     """Every step after pose on the dynamic trial, scaling, and IK on 1 and N cores."""
-    config = RunConfig(pose=PoseChoice("stub"), ik_workers=ik_workers)
+    # The session's own sync, as `process` runs it (the demo's cameras are hardware-synced).
+    sync = SyncConfig(method=session.sync_method())
+    config = RunConfig(pose=PoseChoice("stub"), sync=sync, ik_workers=ik_workers)
     dynamic = next(t for t in session.trials if t.kind == "dynamic")
     static = session.static_trial
     same = static.sources == dynamic.sources
@@ -283,7 +286,12 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
         post_pose = s["triangulation"] + s["enhancement"] + s["ik_n_cores"]
         same_stages = s["triangulation"] + s["enhancement"] + s["scaling"] + s["ik_n_cores"]
         out: dict[str, Any] = {
-            "input": {"kind": kind, "session": str(root), "cameras": len(session.cameras)},
+            "input": {
+                "kind": kind,
+                "session": str(root),
+                "cameras": len(session.cameras),
+                "sync_method": session.sync_method(),
+            },
             "frames": details[0]["frames"],
             "repeats": config.repeats,
             "ik_workers": config.ik_workers,
@@ -292,6 +300,11 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
             "seconds": s,
             "seconds_per_repeat": mf_rows,
             "post_pose_over_ik": post_pose / s["ik_n_cores"],
+            # The same with the lag search, as for cameras that are not hardware-synced.
+            "post_pose_over_ik_sync_auto": (
+                post_pose - s["triangulation"] + s["triangulation_sync_auto"]
+            )
+            / s["ik_n_cores"],
             "ik_speedup_2_vs_1_cores": s["ik_1_core"] / s["ik_n_cores"],
             "parallel_cpu_n_vs_1": statistics.median(parallel),
             "parallel_cpu_per_repeat": parallel,
@@ -329,7 +342,9 @@ def summary(result: dict[str, Any]) -> str:
         "|---|---|",
         *(f"| {k} | {v:.3f} |" for k, v in s.items()),
         "",
-        f"post_pose_over_ik: {result['post_pose_over_ik']:.2f}",
+        f"post_pose_over_ik: {result['post_pose_over_ik']:.2f} (sync "
+        f"{result['input']['sync_method']}; with the lag search, 'auto': "
+        f"{result['post_pose_over_ik_sync_auto']:.2f})",
         f"ik_speedup_2_vs_1_cores: {result['ik_speedup_2_vs_1_cores']:.2f} "
         f"({result['ik_workers']} workers; load average {result['load_avg']['start'][0]:.1f} "
         f"on {result['cpu_count']} cores; {result['ik_workers']} busy processes got "

@@ -36,7 +36,7 @@ from pipeline.calibration.toml_import import load_calibration
 from pipeline.camera import Camera, cameras_from_dict
 from pipeline.errors import PipelineError, SessionError, UnknownLayoutError
 from pipeline.pose.layouts import get_layout
-from pipeline.stage_configs import SYNC_METHODS, SyncMethod
+from pipeline.stage_configs import SYNC_METHODS, SyncConfig, SyncMethod
 from pipeline.subject_limits import HEIGHT_RANGE_M, MASS_RANGE_KG
 
 SESSION_FORMAT = "markerflow-session"
@@ -76,6 +76,11 @@ class Session:
     @property
     def camera_names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.cameras)
+
+    def sync_method(self, override: SyncMethod | None = None) -> SyncMethod:
+        """The sync a run of this session uses: ``override`` (``process --sync``), else
+        session.json's, else the pipeline's default."""
+        return override or self.sync or SyncConfig().method
 
     @property
     def static_trial(self) -> TrialSpec | None:

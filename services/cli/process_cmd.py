@@ -51,7 +51,7 @@ def process(
     doc = {
         "pose": {"model": pose},
         "selection": {"cameras": [c.strip() for c in cameras.split(",") if c.strip()]},
-        "sync": {"method": sync or session.sync or "auto"},
+        "sync": {"method": session.sync_method(sync)},
         "filter": {"cutoff_hz": cutoff_hz},
         "enhancer": {"model": enhancer},
     }

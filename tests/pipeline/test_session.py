@@ -7,6 +7,7 @@ import pytest
 from pipeline.camera import Camera, save_cameras
 from pipeline.errors import SessionError
 from pipeline.session import load_session
+from pipeline.stage_configs import SyncConfig
 
 
 def _camera(name: str) -> Camera:
@@ -107,6 +108,9 @@ def test_no_static_trial_is_accepted_and_sync_is_read(tmp_path: Path) -> None:
     s = load_session(_session(tmp_path, [WALK], sync="none"))
     assert s.static_trial is None and s.sync == "none"
     assert load_session(_session(tmp_path, [WALK])).sync is None  # not given: the default
+    # What a run uses: process --sync first, then session.json's, then the pipeline's default
+    assert (s.sync_method(), s.sync_method("reprojection")) == ("none", "reprojection")
+    assert load_session(_session(tmp_path, [WALK])).sync_method() == SyncConfig().method
 
 
 def test_unknown_sync_is_refused(tmp_path: Path) -> None:
