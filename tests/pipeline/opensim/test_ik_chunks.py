@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -83,18 +84,23 @@ def _walk(n: int, rate_hz: float = 60.0) -> Coordinates:
     return Coordinates(tuple(curves), np.stack(list(curves.values()), axis=1), t)
 
 
-@pytest.mark.slow
-def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
+_MARKERS = ANATOMICAL_MARKERS + tuple("CHip" if k == ROOT else k for k in KEYPOINTS)
+
+
+def _scaled_model(tmp_path: Path) -> tuple[Any, Path]:
+    """The LSTM-marked model with the keypoint markers too, 5% larger, and its file."""
     lstm, body25 = markerset_files("lstm"), markerset_files("body25")
     model = scale_uniformly(add_markers(load_model(lstm.model), lstm.markers, body25.markers), 1.05)
     model_path = tmp_path / "model.osim"
     model.printToXML(str(model_path))
+    return model, model_path
+
+
+@pytest.mark.slow
+def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
+    model, model_path = _scaled_model(tmp_path)
     truth = _walk(150)
-    names = ANATOMICAL_MARKERS + tuple("CHip" if k == ROOT else k for k in KEYPOINTS)
-    marked = scale_uniformly(
-        add_markers(load_model(lstm.model), lstm.markers, body25.markers), 1.05
-    )
-    traj = marker_positions(marked, truth, names, 60.0)
+    traj = marker_positions(model, truth, _MARKERS, 60.0)
     pos = traj.positions + np.random.default_rng(1).normal(0, 0.004, traj.positions.shape)
     pos[48:53, :10] = np.nan  # a gap across chunk 1's start (frame 50, kept from 51)
     trial = MarkerTrajectories(ANATOMICAL_MARKERS + KEYPOINTS, pos, 60.0, traj.times)
@@ -134,16 +140,12 @@ def test_stitched_ik_equals_the_serial_solve(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_a_subject_facing_away_is_solved_and_stitched(tmp_path: Path) -> None:
-    lstm, body25 = markerset_files("lstm"), markerset_files("body25")
-    model = scale_uniformly(add_markers(load_model(lstm.model), lstm.markers, body25.markers), 1.05)
-    model_path = tmp_path / "model.osim"
-    model.printToXML(str(model_path))
+    model, model_path = _scaled_model(tmp_path)
     walk = _walk(120)
     heading = walk.values.copy()
     heading[:, walk.names.index("pelvis_rotation")] += 176.0  # turns on past 180 deg
     truth = Coordinates(walk.names, heading, walk.times)
-    names = ANATOMICAL_MARKERS + tuple("CHip" if k == ROOT else k for k in KEYPOINTS)
-    traj = marker_positions(model, truth, names, 60.0)
+    traj = marker_positions(model, truth, _MARKERS, 60.0)
     trial = MarkerTrajectories(ANATOMICAL_MARKERS + KEYPOINTS, traj.positions, 60.0, traj.times)
     cfg = IKConfig(opensim_log_level="error")
 
