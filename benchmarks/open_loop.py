@@ -54,6 +54,17 @@ async def _client(
             due += missed * period_s
 
 
+def api_client(base: str, token: str, clients: int, timeout_s: float) -> aiohttp.ClientSession:
+    """The load generator's session: ``clients`` kept-alive connections, the bearer token,
+    ``timeout_s`` per request."""
+    return aiohttp.ClientSession(
+        base_url=base,
+        headers={"Authorization": f"Bearer {token}"},
+        connector=aiohttp.TCPConnector(limit=clients, keepalive_timeout=120),
+        timeout=aiohttp.ClientTimeout(total=timeout_s),
+    )
+
+
 async def open_loop(
     base: str,
     token: str,
@@ -69,13 +80,7 @@ async def open_loop(
     if not paths or clients < 1 or rate_hz <= 0:
         raise ValueError("open_loop needs a path, at least one client and a positive rate")
     period = 1.0 / rate_hz
-    connector = aiohttp.TCPConnector(limit=clients, keepalive_timeout=120)
-    async with aiohttp.ClientSession(
-        base_url=base,
-        headers={"Authorization": f"Bearer {token}"},
-        connector=connector,
-        timeout=aiohttp.ClientTimeout(total=timeout_s),
-    ) as session:
+    async with api_client(base, token, clients, timeout_s) as session:
         loop = asyncio.get_running_loop()
         start = loop.time()
         warm: list[float] = []

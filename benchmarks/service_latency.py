@@ -13,7 +13,7 @@ from typing import Any
 import aiohttp
 import numpy as np
 
-from benchmarks.open_loop import open_loop
+from benchmarks.open_loop import api_client, open_loop
 from benchmarks.service_stack import ServiceBenchConfig
 
 # --- 1. latency ---
@@ -91,13 +91,7 @@ async def _latency_level(
 ) -> dict[str, dict[str, Any]]:
     # aiohttp, not httpx: on 2 shared cores httpx's client spent about twice the API's CPU,
     # so the latencies measured mostly the load generator.
-    connector = aiohttp.TCPConnector(limit=clients, keepalive_timeout=120)
-    async with aiohttp.ClientSession(
-        base_url=base,
-        headers={"Authorization": f"Bearer {token}"},
-        connector=connector,
-        timeout=aiohttp.ClientTimeout(total=config.request_timeout_s),
-    ) as client:
+    async with api_client(base, token, clients, config.request_timeout_s) as client:
         out: dict[str, dict[str, Any]] = {}
         drain_s = 2 * config.request_timeout_s
         for name, path in paths.items():
@@ -136,15 +130,9 @@ async def _throughput(
     """`throughput_clients` clients in a closed loop for `throughput_s`, each cycling through
     `paths` (started at different offsets): answered GETs per second, whatever the latency."""
     clients = config.throughput_clients
-    connector = aiohttp.TCPConnector(limit=clients, keepalive_timeout=120)
     ok = 0
     errors: Counter[str] = Counter()
-    async with aiohttp.ClientSession(
-        base_url=base,
-        headers={"Authorization": f"Bearer {token}"},
-        connector=connector,
-        timeout=aiohttp.ClientTimeout(total=config.request_timeout_s),
-    ) as client:
+    async with api_client(base, token, clients, config.request_timeout_s) as client:
 
         async def one_client(first: int, until: float, count: bool) -> None:
             nonlocal ok
