@@ -123,6 +123,18 @@ def run(d: Draft) -> None:
     _gait(d, True, np.full_like(d.t, cadence_spm / 120.0), speed, d.u(0.0, 0.1))
 
 
+def sprint(d: Draft) -> None:
+    """Sprinting at 215-245 steps a minute (recreational to trained sprinters' step rates), the
+    gait gains of a 5.5-7.5 m/s run (about 4.5-6 m/s over the ground, as rendered), with the
+    trunk leaning forward."""
+    d.heading[:] = d.u(-10, 10)
+    speed = d.u(5.5, 7.5)
+    cadence_spm = d.u(215, 245)
+    _gait(d, True, np.full_like(d.t, cadence_spm / 120.0), speed, d.u(0.0, 0.1))
+    d.add("pelvis_tilt", -d.u(3, 8))  # anterior, as in squat
+    d.add("L5_S1_Flex_Ext", -d.u(5, 12))  # forward, as in sit_to_stand's lean
+
+
 def walk_circle(d: Draft) -> None:
     speed, stride_hz = _walk_speed(d)
     radius_m, turn = d.u(1.5, 3.0), float(d.rng.choice([-1.0, 1.0]))

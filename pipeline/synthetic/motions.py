@@ -36,7 +36,7 @@ from pipeline.synthetic.activities import (
     supine,
 )
 from pipeline.synthetic.curves import Draft
-from pipeline.synthetic.gait import change_direction, run, walk, walk_circle
+from pipeline.synthetic.gait import change_direction, run, sprint, walk, walk_circle
 from pipeline.synthetic.motion_types import COORDINATES, Motion, MotionSpec, Support
 from pipeline.trajectories import Coordinates
 
@@ -46,6 +46,7 @@ _LIBRARY: Final[dict[str, tuple[MotionSpec, Callable[[Draft], None]]]] = {
     for spec, build in (
         (MotionSpec("walk", True, 4.0, _F, "level walking, about 1.0-1.5 m/s"), walk),
         (MotionSpec("run", True, 3.0, _F, "running with a flight phase, about 2-3 m/s"), run),
+        (MotionSpec("sprint", False, 3.0, _F, "sprinting, about 4.5-6 m/s"), sprint),
         (MotionSpec("squat", True, 8.0, _F, "bodyweight squats, knee 95-118 deg"), squat),
         (MotionSpec("sit_to_stand", True, 6.0, _F, "rise from a chair and sit back"),
          sit_to_stand),
