@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import time
 from collections import Counter
+from collections.abc import Callable
 from typing import Any
 
 import aiohttp
@@ -125,10 +126,15 @@ def measure_latency(
 
 
 async def _throughput(
-    base: str, token: str, paths: list[str], config: ServiceBenchConfig
+    base: str,
+    token: str,
+    paths: list[str],
+    config: ServiceBenchConfig,
+    api_cpu_s: Callable[[], float] | None,
 ) -> dict[str, Any]:
     """`throughput_clients` clients in a closed loop for `throughput_s`, each cycling through
-    `paths` (started at different offsets): answered GETs per second, whatever the latency."""
+    `paths` (started at different offsets): answered GETs per second, whatever the latency.
+    ``api_cpu_s``: the API's CPU seconds so far, read at both ends of the timed loop."""
     clients = config.throughput_clients
     ok = 0
     errors: Counter[str] = Counter()
@@ -154,25 +160,36 @@ async def _throughput(
 
         warm_until = time.perf_counter() + 1.0  # open the connections, warm the pool
         await asyncio.gather(*(one_client(c, warm_until, False) for c in range(clients)))
+        cpu0 = api_cpu_s() if api_cpu_s else None
         t0 = time.perf_counter()
         until = t0 + config.throughput_s
         await asyncio.gather(*(one_client(c, until, True) for c in range(clients)))
         elapsed = time.perf_counter() - t0
+        cpu = api_cpu_s() - cpu0 if api_cpu_s and cpu0 is not None else None
     return {
         "clients": clients,
         "seconds": elapsed,
         "paths": paths,
         "requests": ok,
         "gets_per_s": ok / elapsed,
+        # What the API's processes spent per answered GET, and so how many a process would
+        # answer with a core of its own (here the load generator and the database share them).
+        "api_cpu_s": cpu,
+        "api_cpu_ms_per_get": 1000.0 * cpu / ok if cpu and ok else None,
+        "gets_per_api_cpu_s": ok / cpu if cpu else None,
         "errors": sum(errors.values()),
         "error_kinds": {k: v for k, v in errors.items() if v},
     }
 
 
 def measure_throughput(
-    base: str, token: str, paths: list[str], config: ServiceBenchConfig
+    base: str,
+    token: str,
+    paths: list[str],
+    config: ServiceBenchConfig,
+    api_cpu_s: Callable[[], float] | None = None,
 ) -> dict[str, Any]:
-    return asyncio.run(_throughput(base, token, paths, config))
+    return asyncio.run(_throughput(base, token, paths, config, api_cpu_s))
 
 
 def measure_open_loop(

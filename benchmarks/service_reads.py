@@ -24,6 +24,7 @@ from benchmarks.service_stack import (
     prepare_stack,
     scratch_postgres,
     start_api,
+    tree_cpu_s,
 )
 from services.processes import LoggedProcess
 
@@ -38,8 +39,10 @@ def measure_reads(
     processes: int,
     config: ServiceBenchConfig,
     progress: Progress,
+    api_pid: int | None = None,
 ) -> dict[str, Any]:
-    """Latency, throughput and the open loop against an API of `processes` processes."""
+    """Latency, throughput and the open loop against an API of `processes` processes (its
+    CPU, from process ``api_pid`` and its children, is read over the closed loop)."""
     db_paths = [p for name, p in paths.items() if name != NO_DB]
     plural = "es" if processes > 1 else ""
     with pinned(config.client_cpus):
@@ -47,7 +50,8 @@ def measure_reads(
         progress(f"latency: {levels} clients, {processes} API process{plural}")
         latency = measure_latency(base, token, paths, config)
         progress(f"throughput: {config.throughput_clients} clients, closed loop")
-        throughput = measure_throughput(base, token, db_paths, config)
+        cpu = (lambda: tree_cpu_s(api_pid)) if api_pid is not None else None
+        throughput = measure_throughput(base, token, db_paths, config, cpu)
         throughput["api_processes"] = processes
         throughput["gets_per_s_per_process"] = throughput["gets_per_s"] / processes
         progress(f"open loop: {config.open_loop_clients} clients x {config.open_loop_hz:g} Hz")
@@ -106,7 +110,9 @@ def run_reads(config: ServiceBenchConfig, progress: Progress | None = None) -> d
             api: LoggedProcess
             api, base = start_api(stack.env, tmp, processes=n, cpus=config.api_cpus)
             try:
-                reads[str(n)] = measure_reads(base, seeded.token, paths, n, config, say)
+                reads[str(n)] = measure_reads(
+                    base, seeded.token, paths, n, config, say, api.pid
+                )
             finally:
                 api.stop()
     return {
@@ -121,6 +127,10 @@ def run_reads(config: ServiceBenchConfig, progress: Progress | None = None) -> d
 
 def _ms(x: float | None) -> str:
     return "failed" if x is None else f"{x:.1f}"
+
+
+def _num(x: float | None, digits: int) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
 
 
 def _ratio(a: float | None, b: float | None) -> str:
@@ -173,14 +183,16 @@ def reads_summary(result: dict[str, Any]) -> list[str]:
         f"## DB-backed GETs ({cfg['database']}; {cfg['cpu_count']} CPUs shared with the load "
         f"generator: {pins})",
         "",
-        "| API processes | closed loop GETs/s | per process | errors | "
+        "| API processes | closed loop GETs/s | per process | API CPU ms per GET | "
+        "GETs per API CPU-second | errors | "
         "open loop | p50 ms | p99 ms | max ms | errors | missed sends |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, t in result["throughput_by_api_processes"].items():
         o = result["open_loop_by_api_processes"][n]
         lines.append(
             f"| {n} | **{t['gets_per_s']:.0f}** | {t['gets_per_s_per_process']:.0f} | "
+            f"{_num(t.get('api_cpu_ms_per_get'), 2)} | {_num(t.get('gets_per_api_cpu_s'), 0)} | "
             f"{_errors(t['errors'], t['error_kinds'])} | "
             f"{o['clients']} x {o['rate_hz_per_client']:g} Hz ({o['achieved_rps']:.0f}/s) | "
             f"{_ms(o['p50_ms'])} | **{_ms(o['p99_ms'])}** | {_ms(o['max_ms'])} | "
