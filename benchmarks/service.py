@@ -118,9 +118,7 @@ def run(config: ServiceBenchConfig, progress: Progress | None = None) -> dict[st
                     procs.remove(api)
                     api, base = start_api(env, tmp, processes=n, cpus=config.api_cpus)
                     procs.append(api)
-                reads[str(n)] = measure_reads(
-                    base, seeded.token, paths, n, config, say, api.pid
-                )
+                reads[str(n)] = measure_reads(base, seeded.token, paths, n, config, say, api.pid)
 
         return {
             "config": bench_config(config, url, paths),

@@ -110,9 +110,7 @@ def run_reads(config: ServiceBenchConfig, progress: Progress | None = None) -> d
             api: LoggedProcess
             api, base = start_api(stack.env, tmp, processes=n, cpus=config.api_cpus)
             try:
-                reads[str(n)] = measure_reads(
-                    base, seeded.token, paths, n, config, say, api.pid
-                )
+                reads[str(n)] = measure_reads(base, seeded.token, paths, n, config, say, api.pid)
             finally:
                 api.stop()
     return {

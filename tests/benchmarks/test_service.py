@@ -47,7 +47,8 @@ def test_service_benchmark_smoke() -> None:
     for n, t in result["throughput_by_api_processes"].items():
         assert t["errors"] == 0 and _positive(t["gets_per_s"]), t
         assert t["gets_per_s_per_process"] == t["gets_per_s"] / int(n)
-        assert _positive(t["api_cpu_s"]) and t["api_cpu_s"] <= (os.cpu_count() or 1) * t["seconds"] + 1
+        cores = os.cpu_count() or 1
+        assert _positive(t["api_cpu_s"]) and t["api_cpu_s"] <= cores * t["seconds"] + 1
         assert t["gets_per_api_cpu_s"] == t["requests"] / t["api_cpu_s"]
         assert "health" not in " ".join(t["paths"])  # DB-backed endpoints only
     for o in result["open_loop_by_api_processes"].values():

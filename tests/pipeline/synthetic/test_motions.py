@@ -12,7 +12,8 @@ from pipeline.synthetic.motions import MOTIONS, generate_motion
 
 IN_DISTRIBUTION = {"walk", "run", "squat", "sit_to_stand", "drop_jump"}
 OUT_OF_DISTRIBUTION = {
-    "sprint", "walk_circle", "change_direction", "supine", "prone", "roll_over", "arm_raise", "static",
+    "sprint", "walk_circle", "change_direction", "supine", "prone", "roll_over", "arm_raise",
+    "static",
 }  # fmt: skip
 SEEDS = range(4)
 
