@@ -4,15 +4,23 @@ OpenSim IK and the per-trial steps are single-threaded CPU work, so parallelism 
 processes. Children come from a fork server that has already imported OpenSim and the
 pipeline (a child starts in milliseconds instead of re-importing them), and each child is
 held to one thread, so ``workers`` processes use ``workers`` cores and no more.
+
+:func:`process_pool` starts a pool and stops it on exit; :func:`kept_pool` keeps its
+processes for this process's next call (chunked IK: a fresh pool's start and stop, about 30 ms
+of a 0.7 s two-core solve on the real sample, are paid once per process, not per trial).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import select
 import sys
+import threading
+import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 
 #: Read by numpy's BLAS, OpenMP and MKL when a child first loads them.
@@ -74,17 +82,44 @@ def warm_up() -> None:
                 os.environ[k] = v
 
 
-def _one_thread() -> None:
+def _pool_child(owner: int) -> None:
+    """Each pool process: one thread for the work, and gone once ``owner`` (the process that
+    made the pool) is, even by kill -9. Otherwise it would wait on its task pipe for ever (its
+    siblings hold the pipe open), and keep its fork server alive too (a server's children hold
+    the pipe that tells it to exit)."""
     os.environ.update(_ONE_THREAD)
+    threading.Thread(target=_exit_with, args=(owner,), name="exit-with-owner", daemon=True).start()
+
+
+def _exit_with(owner: int) -> None:
+    try:
+        handle = os.pidfd_open(owner)  # Linux 5.3+: readable once the process has exited
+    except (AttributeError, OSError):  # elsewhere, or gone already
+        while _alive(owner):
+            time.sleep(1.0)
+    else:
+        select.select([handle], [], [])
+    os._exit(1)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 @contextmanager
-def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    """A pool of ``workers`` single-threaded processes forked from a preloaded server."""
-    check_workers(workers)
+def _may_start_processes() -> Iterator[multiprocessing.context.BaseContext]:
+    """The context children start from, with this process allowed to start them and their
+    environment held to one thread, while the block runs."""
     me = multiprocessing.current_process()
     daemonic = me._config.get("daemon", False)
     methods = multiprocessing.get_all_start_methods()
+    ctx: multiprocessing.context.BaseContext
     if daemonic and "fork" in methods:
         # A Celery prefork child: single-threaded, with OpenSim loaded already. (Its billiard
         # process state cannot be pickled to a fork server.)
@@ -98,12 +133,11 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
     os.environ.update(_ONE_THREAD)
     # A Celery prefork child is marked daemonic, and multiprocessing then refuses to start
-    # children (they could outlive it). These cannot: the pool is shut down, its processes
-    # joined, before this returns, and they exit on their own when their parent's pipe closes.
+    # children (they could outlive it). These cannot: a pool's processes exit on their own
+    # when their parent's pipe closes, and process_pool joins them before it returns.
     me._config["daemon"] = False
     try:
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_one_thread) as pool:
-            yield pool
+        yield ctx
     finally:
         me._config["daemon"] = daemonic
         for k, v in saved.items():
@@ -111,3 +145,58 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+@contextmanager
+def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A pool of ``workers`` single-threaded processes forked from a preloaded server."""
+    check_workers(workers)
+    with _may_start_processes() as ctx, _executor(workers, ctx) as pool:
+        yield pool
+
+
+def _executor(workers: int, ctx: multiprocessing.context.BaseContext) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_pool_child, initargs=(os.getpid(),)
+    )
+
+
+#: This process's kept pool: (the pid that made it, its size, the pool).
+_kept: tuple[int, int, ProcessPoolExecutor] | None = None
+
+
+def _start_all(pool: ProcessPoolExecutor, workers: int) -> None:
+    """Start every process now: a task submitted while none is idle starts one."""
+    for f in [pool.submit(time.sleep, 0.05) for _ in range(workers)]:
+        f.result()
+
+
+@contextmanager
+def kept_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A pool of at least ``workers`` processes, as :func:`process_pool` makes them, kept up
+    after the block for this process's next call (they exit with it: their fork server's
+    pipes close). A pool a child of this process inherited is not used (its threads stayed in
+    the parent); a smaller one is replaced; one broken by a lost process raises
+    BrokenProcessPool here, once, and is replaced on the next call."""
+    global _kept
+    check_workers(workers)
+    if multiprocessing.current_process()._config.get("daemon", False):
+        # A Celery prefork child forks its pools: a kept child would inherit the write end
+        # of its own task pipe, so it would not see this process go away; start one per call.
+        with process_pool(workers) as pool:
+            yield pool
+        return
+    with _may_start_processes() as ctx:
+        if _kept is None or _kept[0] != os.getpid() or _kept[1] < workers:
+            if _kept is not None and _kept[0] == os.getpid():
+                _kept[2].shutdown(wait=True)
+            pool = _executor(workers, ctx)
+            _start_all(pool, workers)
+            _kept = (os.getpid(), workers, pool)
+        pool = _kept[2]
+        try:
+            yield pool
+        except BrokenProcessPool:
+            _kept = None
+            pool.shutdown(wait=False)
+            raise

@@ -12,7 +12,8 @@ first frame it keeps: that frame is compared with the previous chunk's solution 
 (54 frames a chunk, not 50) and changed the result by < 0.003 deg. A
 chunk is then shifted by whole turns per rotational coordinate to continue the previous one
 (it lands in (-180, 180] deg; the serial solve may have turned on past 180). Chunks are sized
-so that every process solves about the same number of frames.
+so that every process solves about the same number of frames. The calling process solves the
+first chunk itself while ``workers - 1`` processes of a kept pool solve the rest.
 
 How close the stitched result is to a serial solve depends on the solver converging: at the
 default accuracy (1e-8, pipeline.stage_configs.IKConfig) every DOF agrees to ~0.001 deg (at 1e-7
@@ -40,7 +41,7 @@ from pipeline.io.mot import write_mot
 from pipeline.io.trc import write_trc
 from pipeline.markers import TRANSLATIONAL_DOFS
 from pipeline.opensim.ik import IKResult, run_ik, write_marker_errors
-from pipeline.parallel import check_workers, process_pool
+from pipeline.parallel import check_workers, kept_pool
 from pipeline.stage_configs import IKConfig
 from pipeline.trajectories import Coordinates, MarkerTrajectories
 
@@ -120,8 +121,13 @@ def run_ik_chunked(
         )
         for i, (a, _, stop) in enumerate(spans)
     ]
-    with process_pool(len(spans)) as pool:
-        results = _unwrap(trial, list(pool.map(_solve, parts)))
+    # This process solves the first chunk itself while the pool solves the rest: one process
+    # fewer, and the first chunk is solved as warm as a serial solve would be. The pool's
+    # processes stay up for the next trial (pipeline.parallel.kept_pool).
+    with kept_pool(len(spans) - 1) as pool:
+        rest = [pool.submit(_solve, part) for part in parts[1:]]
+        first = _solve(parts[0])
+        results = _unwrap(trial, [first, *(f.result() for f in rest)])
     stitched = _stitch(trial, spans, results, out, name)
     res = IKResult(
         mot_path=stitched[0],
