@@ -19,10 +19,13 @@ stages). Also the CLI's start-up and OpenSim's model loading, the fixed costs of
 
 Timings share the machine with whatever else runs: ratios from one run are side by side, but
 on a loaded machine the IK speed-up is bounded by the cores actually free. ``load_avg`` hints
-at that; ``parallel_cpu_n_vs_1`` measures it, just before each repeat's IK: the CPU seconds
-``ik_workers`` busy processes of the IK pool got together over what one got alone, in the same
-wall time (2.0 on two free cores; about 1.0 on a shared 2-core machine whose other users keep
-it busy, where no IK speed-up is possible).
+at that; just before each repeat's IK, ``parallel_cpu_n_vs_1`` measures the free cores and
+``parallel_ik_throughput_n_vs_1`` the IK work they really do together
+(benchmarks.parallel_capacity), which bounds the speed-up. IK on 1 and on ``ik_workers``
+cores then runs ``ik_pairs`` times side by side, and ``ik_speedup_2_vs_1_cores`` is the
+median of the pairs' ratios: on the shared virtual machine this was measured on, the speed of
+a core drifted by tens of percent within a minute, so a ratio of two medians taken 30 s apart
+mixed the drift in.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from benchmarks.parallel_capacity import parallel_cpu, parallel_ik_throughput, start_pool
 from pipeline.config import PoseChoice, RunConfig
 from pipeline.errors import StaticTrialError
 from pipeline.io.trc import read_trc
@@ -66,6 +70,8 @@ class SpeedBenchConfig:
     calibration: Path | None = None
     repeats: int = 2
     ik_workers: int = 2
+    #: IK on 1 and on ``ik_workers`` cores, side by side, this many times per repeat.
+    ik_pairs: int = 3
     #: Python of a venv with pose2sim==0.10.49 (and opensim); None: Pose2Sim is not run.
     pose2sim_python: Path | None = None
     workdir: Path | None = None
@@ -150,8 +156,11 @@ def _scale(session: Session, out: Path, whole_trial: bool) -> tuple[Path, str]:
     return res.model_path, "whole trial"
 
 
-def markerflow_once(session: Session, out: Path, ik_workers: int) -> dict[str, Any]:
-    """Every step after pose on the dynamic trial, scaling, and IK on 1 and N cores."""
+def markerflow_once(
+    session: Session, out: Path, ik_workers: int, ik_pairs: int = 1
+) -> dict[str, Any]:
+    """Every step after pose on the dynamic trial, scaling, and IK on 1 and N cores
+    (``ik_pairs`` times each, side by side)."""
     # The session's own sync, as `process` runs it (the demo's cameras are hardware-synced).
     sync = SyncConfig(method=session.sync_method())
     config = RunConfig(pose=PoseChoice("stub"), sync=sync, ik_workers=ik_workers)
@@ -173,13 +182,24 @@ def markerflow_once(session: Session, out: Path, ik_workers: int) -> dict[str, A
         shutil.copyfile(ddir / "markers.trc", sdir / "markers.trc")
     (model, window), seconds["scaling"] = _timed(lambda: _scale(session, out, same))
     markers = enhanced_frames_only(read_trc(trial_dir(out, dynamic) / "markers.trc"))
-    parallel = parallel_cpu(ik_workers)  # just before: the free cores change by the second
-    one, seconds["ik_1_core"] = _timed(
-        lambda: run_ik_chunked(model, markers, out / "ik1", name="kinematics", workers=1)
-    )
-    many, seconds["ik_n_cores"] = _timed(
-        lambda: run_ik_chunked(model, markers, out / "ikn", name="kinematics", workers=ik_workers)
-    )
+    # Just before the IK: the free cores, and the IK work they really do, change by the second.
+    parallel = parallel_cpu(ik_workers)
+    throughput = parallel_ik_throughput(model, markers, out / "capacity", ik_workers)
+    # IK on 1 and on N cores, in pairs of neighbouring runs (the order alternating): the
+    # machine's speed drifts by tens of percent within a minute, less within a pair.
+    runs: dict[int, list[float]] = {1: [], ik_workers: []}
+    solved = {}
+    for k in range(ik_pairs):
+        for w in (1, ik_workers) if k % 2 == 0 else (ik_workers, 1):
+            solved[w], t = _timed(
+                lambda w=w: run_ik_chunked(
+                    model, markers, out / f"ik{w}", name="kinematics", workers=w
+                )
+            )
+            runs[w].append(t)
+    one, many = solved[1], solved[ik_workers]
+    seconds["ik_1_core"] = statistics.median(runs[1])
+    seconds["ik_n_cores"] = statistics.median(runs[ik_workers])
     # Sync alone, side by side: today's full lag scan against the default lag search (the
     # triangulation step again, on the same 2D keypoints; its outputs are not read after).
     for method in ("reprojection", "auto"):
@@ -192,6 +212,8 @@ def markerflow_once(session: Session, out: Path, ik_workers: int) -> dict[str, A
         "frames": int(markers.n_frames),
         "scaling_window": window,
         "parallel_cpu": parallel,
+        "parallel_ik_throughput": throughput,
+        "ik_pair_speedups": [a / b for a, b in zip(runs[1], runs[ik_workers], strict=True)],
         "chunks": len(many.spans) or 1,
         "stitch_max_deg": many.stitch_max_deg,
         "ik_max_diff_deg": float(
@@ -207,33 +229,6 @@ def _cli_startup_s() -> float:
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True, env=env, capture_output=True)
     return time.perf_counter() - t0
-
-
-def _start_pool() -> None:
-    from pipeline.parallel import process_pool, warm_up
-
-    warm_up()
-    with process_pool(1) as pool:
-        pool.submit(os.getpid).result()  # returns once the server has preloaded and forked
-
-
-def _spin(seconds: float) -> float:
-    """CPU seconds this process gets while busy for ``seconds`` of wall time."""
-    t0, c0 = time.perf_counter(), time.process_time()
-    while time.perf_counter() - t0 < seconds:
-        pass
-    return time.process_time() - c0
-
-
-def parallel_cpu(workers: int, seconds: float = 0.5) -> float:
-    """CPU ``workers`` busy pool processes get together over what one gets alone."""
-    from pipeline.parallel import process_pool
-
-    with process_pool(workers) as pool:
-        list(pool.map(_spin, [0.0] * workers))  # every process started before timing
-        one = pool.submit(_spin, seconds).result()
-        together = sum(pool.map(_spin, [seconds] * workers))
-    return together / one
 
 
 def _median(rows: list[dict[str, float]]) -> dict[str, float]:
@@ -266,14 +261,17 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
             p2s_project = prepare_project(session, tmp / "pose2sim", config.pose2sim_python)
         # The IK processes' fork server imports OpenSim once per process (process() starts it
         # while pose and sync run); timed apart, so the IK timings are of a warm pool.
-        _, pool_start = _timed(_start_pool)
+        _, pool_start = _timed(start_pool)
         load_start = os.getloadavg()
-        mf_rows, p2s_rows, details, parallel = [], [], [], []
+        mf_rows, p2s_rows, details, parallel, throughput = [], [], [], [], []
+        pair_speedups: list[float] = []
         for i in range(config.repeats):
             say(f"repeat {i + 1}/{config.repeats}: markerflow")
-            res = markerflow_once(session, tmp / f"mf{i}", config.ik_workers)
+            res = markerflow_once(session, tmp / f"mf{i}", config.ik_workers, config.ik_pairs)
             mf_rows.append(res["seconds"])
             parallel.append(res.pop("parallel_cpu"))
+            throughput.append(res.pop("parallel_ik_throughput"))
+            pair_speedups += res.pop("ik_pair_speedups")
             details.append({k: v for k, v in res.items() if k != "seconds"})
             if p2s_project is not None:
                 from benchmarks.pose2sim_run import run_pose2sim
@@ -305,9 +303,13 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
                 post_pose - s["triangulation"] + s["triangulation_sync_auto"]
             )
             / s["ik_n_cores"],
-            "ik_speedup_2_vs_1_cores": s["ik_1_core"] / s["ik_n_cores"],
+            # The median over every side-by-side pair of runs, not a ratio of two medians.
+            "ik_speedup_2_vs_1_cores": statistics.median(pair_speedups),
+            "ik_speedup_per_pair": pair_speedups,
             "parallel_cpu_n_vs_1": statistics.median(parallel),
             "parallel_cpu_per_repeat": parallel,
+            "parallel_ik_throughput_n_vs_1": statistics.median(throughput),
+            "parallel_ik_throughput_per_repeat": throughput,
             "markerflow_seconds": same_stages,
             "cli_startup_s": startup,
             "ik_pool_start_s": pool_start,
@@ -348,7 +350,10 @@ def summary(result: dict[str, Any]) -> str:
         f"ik_speedup_2_vs_1_cores: {result['ik_speedup_2_vs_1_cores']:.2f} "
         f"({result['ik_workers']} workers; load average {result['load_avg']['start'][0]:.1f} "
         f"on {result['cpu_count']} cores; {result['ik_workers']} busy processes got "
-        f"{result['parallel_cpu_n_vs_1']:.2f}x one's CPU)",
+        f"{result['parallel_cpu_n_vs_1']:.2f}x one's CPU and did "
+        f"{result['parallel_ik_throughput_n_vs_1']:.2f}x one's IK work), median of "
+        f"{len(result['ik_speedup_per_pair'])} side-by-side pairs: "
+        + ", ".join(f"{x:.2f}" for x in result["ik_speedup_per_pair"]),
         "markerflow (triangulation + enhancement + scaling + IK): "
         f"{result['markerflow_seconds']:.2f} s",
         f"CLI start-up: {result['cli_startup_s']:.2f} s",

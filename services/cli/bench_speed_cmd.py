@@ -56,6 +56,9 @@ def speed(
     pose2sim_python: Pose2SimPython = None,
     repeats: Annotated[int, typer.Option(min=1, help="Interleaved repeats (medians).")] = 2,
     ik_workers: Annotated[int, typer.Option(min=1, help="IK processes of the N-core run.")] = 2,
+    ik_pairs: Annotated[
+        int, typer.Option(min=1, help="IK on 1 and N cores side by side, per repeat.")
+    ] = 3,
     workdir: Annotated[Path | None, typer.Option(help="Keep the session and outputs.")] = None,
 ) -> None:
     """Per step on the dynamic trial, post_pose_over_ik, ik_speedup_2_vs_1_cores and, with
@@ -74,6 +77,7 @@ def speed(
         calibration=calibration,
         repeats=repeats,
         ik_workers=ik_workers,
+        ik_pairs=ik_pairs,
         pose2sim_python=pose2sim_python,
         workdir=workdir,
     )

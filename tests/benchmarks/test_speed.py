@@ -95,3 +95,22 @@ def test_an_unknown_height_stays_auto_for_pose2sim() -> None:
     project = tomllib.loads(text)["project"]
     assert project["participant_height"] == "auto"
     assert project["participant_mass"] == 63.5
+
+
+@pytest.mark.slow
+def test_bench_speed_runs_ik_side_by_side_on_a_synthetic_session(tmp_path: Path) -> None:
+    from benchmarks.speed import SpeedBenchConfig, run, summary
+
+    result = run(SpeedBenchConfig(repeats=1, ik_pairs=2, workdir=tmp_path))
+    assert result["input"]["kind"] == "synthetic"
+    pairs = result["ik_speedup_per_pair"]
+    assert len(pairs) == 2 and all(p > 0 for p in pairs)
+    assert result["ik_speedup_2_vs_1_cores"] == pytest.approx(sum(pairs) / 2)  # median of 2
+    s = result["seconds"]
+    assert s["ik_1_core"] > 0 and s["ik_n_cores"] > 0
+    throughput = result["parallel_ik_throughput_per_repeat"]
+    assert len(throughput) == 1 and 0.3 < throughput[0] < 2.6  # 2 workers: at most ~2
+    detail = result["details"][0]
+    assert detail["chunks"] == 2 and detail["ik_max_diff_deg"] < 0.05
+    assert result["post_pose_over_ik"] > 1.0
+    assert "side-by-side pairs" in summary(result)
