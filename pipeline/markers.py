@@ -101,7 +101,7 @@ FEATURE_SETS: Final[dict[str, tuple[str, ...]]] = {
     "body-15": BODY_FEATURES,
     "body-13-no-small-toe": tuple(n for n in BODY_FEATURES if "SmallToe" not in n),
 }
-#: What an enhancer that declares no feature set was trained with (v0.3, markerflow-lstm 0.1).
+#: What an enhancer that declares no feature set was trained with (v0.3's entry declares none).
 DEFAULT_FEATURES: Final[str] = "body-15"
 
 #: Arm model: 7 keypoints in (plus height and mass), 8 markers out.

@@ -5,12 +5,13 @@ any C3D/.mot given: ~30 min of motion (+2.2 min from the six CMU files, each chu
 all 5 uniform variants: 11 min), 1 variant per synthetic clip, keypoint placements mixed
 (PLACEMENT_MIX);
 the paper's LSTMs (4 x 128 body, 5 x 128 arm) trained in parallel, one thread each, Adam at
-1e-3 (halved on a non-improving epoch) for at most 30 min, 300-batch epochs. Measured: 33 min
-end to end on the shared 2-core machine. full: 200 subjects, 60 clips per motion, 3000
-procedural clips (8 h), every clip on all 5 uniform variants (~50 h of frames, ~8 GB in RAM),
-the paper's rate (6e-5) and whole epochs (~45k batches) on CUDA. Not run here; an estimate,
-at a few ms per batch on one GPU and tens of epochs: several hours. tiny: a smoke test
-of the whole chain (seconds of data, a few steps), for tests and a first check.
+1e-3 (halved on a non-improving epoch) for at most 30 min, 300-batch epochs. Measured: 32 min
+end to end on the 2-core machine (markerflow-lstm 0.2: data 1.7 min, training 30.2 min).
+full: 200 subjects, 60 clips per motion, 3000 procedural clips (8 h), every clip on all 5
+uniform variants (~50 h of frames, ~8 GB in RAM), the paper's rate (6e-5) and whole epochs
+(~45k batches) on CUDA. Not run here; an estimate, at a few ms per batch on one GPU and tens
+of epochs: several hours. tiny: a smoke test of the whole chain (seconds of data, a few
+steps), for tests and a first check.
 """
 
 from __future__ import annotations
