@@ -18,10 +18,11 @@ from typing import Any
 
 import httpx
 
+from pipeline.parallel import pid_alive
 from services.client import Client
 from services.db import accounts
 from services.db.engine import session_scope
-from services.processes import LoggedProcess, die_with_parent, free_port, pid_alive
+from services.processes import LoggedProcess, die_with_parent, free_port
 from services.settings import Settings
 
 SECRET = "faults-bench-secret-not-the-default"

@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
+from pathlib import Path
 
 #: Read by numpy's BLAS, OpenMP and MKL when a child first loads them.
 _ONE_THREAD = {
@@ -95,21 +96,27 @@ def _exit_with(owner: int) -> None:
     try:
         handle = os.pidfd_open(owner)  # Linux 5.3+: readable once the process has exited
     except (AttributeError, OSError):  # elsewhere, or gone already
-        while _alive(owner):
+        while pid_alive(owner):
             time.sleep(1.0)
     else:
         select.select([handle], [], [])
     os._exit(1)
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this id is still running (signal 0 checks without sending; one
+    of another user's counts; a zombie, exited and waiting for its parent, does not)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:  # not Linux, or gone meanwhile
+        return True
+    return not stat[stat.rindex(")") + 2 :].startswith("Z")
 
 
 @contextmanager

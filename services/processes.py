@@ -77,15 +77,6 @@ class LoggedProcess:
         self._log.close()
 
 
-def pid_alive(pid: int) -> bool:
-    """Whether a process with this id still exists (signal 0 checks without sending)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that nothing listens on now (the OS picks it)."""
     with socket.socket() as s:

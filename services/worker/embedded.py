@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import IO
 
+from pipeline.parallel import pid_alive
 from services.processes import die_with_parent
 from services.settings import Settings
 from services.worker.app import SAFE_SQLA_TRANSPORT, THREAD_ENV, broker_settings
@@ -80,16 +81,6 @@ def worker_env(settings: Settings, extra: dict[str, str] | None = None) -> dict[
     return env
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 class WorkerProcess:
     """A `celery worker` subprocess: start it, wait for it, stop (or kill) it."""
 
@@ -115,7 +106,7 @@ class WorkerProcess:
             pid = int(self.pidfile.read_text().strip())
         except (FileNotFoundError, ValueError):
             return
-        if _alive(pid):
+        if pid_alive(pid):
             raise EmbeddedError(
                 f"a markerflow worker (pid {pid}) is still running on {self.settings.data_dir}; "
                 f"stop it (kill {pid}) before starting another"

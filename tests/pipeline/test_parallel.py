@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.parallel import kept_pool
+from pipeline.parallel import kept_pool, pid_alive
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,14 +36,6 @@ def _pids(workers: int, tasks: int = 8) -> set[int]:
 def _slow_pid() -> int:
     time.sleep(0.05)  # long enough that every process of the pool takes a task
     return os.getpid()
-
-
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return Path(f"/proc/{pid}/stat").read_text().split(") ")[1].startswith("Z")
 
 
 def test_a_kept_pool_is_reused_and_grows_when_asked_for_more() -> None:
@@ -75,13 +67,13 @@ def test_a_kept_pool_dies_with_its_owner_even_by_kill_9() -> None:
         assert owner.stdout.readline().strip() == "ready"
         # its fork server and the pool's two processes, forked by that server
         family = _descendants(owner.pid)
-        assert len(family) >= 3 and not any(_gone(p) for p in family)
+        assert len(family) >= 3 and all(pid_alive(p) for p in family)
         owner.send_signal(signal.SIGKILL)
         owner.wait(timeout=10)
         deadline = time.monotonic() + 10
-        while not all(_gone(p) for p in family) and time.monotonic() < deadline:
+        while not not any(pid_alive(p) for p in family) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert all(_gone(p) for p in family)
+        assert not any(pid_alive(p) for p in family)
     finally:
         owner.kill()
         owner.wait(timeout=10)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.parallel import pid_alive
 from services.processes import LoggedProcess, ProcessExitedError
 
 # A parent that ignores SIGTERM and has a child in its group: stop() must still end both.
@@ -41,15 +42,6 @@ def _wait_for_line(proc: LoggedProcess, prefix: str) -> str:
     raise AssertionError(f"no {prefix!r} line in {proc.tail()!r}")
 
 
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    # A zombie waiting for its reaper counts as gone.
-    return Path(f"/proc/{pid}/stat").read_text().split(") ")[1].startswith("Z")
-
-
 def test_stop_kills_the_whole_group_after_the_grace(tmp_path: Path) -> None:
     proc = LoggedProcess([sys.executable, "-c", STUBBORN], dict(os.environ), tmp_path / "p.log")
     child = int(_wait_for_line(proc, "child ").split()[1])
@@ -57,9 +49,9 @@ def test_stop_kills_the_whole_group_after_the_grace(tmp_path: Path) -> None:
     proc.stop(signal.SIGTERM, grace_s=0.5)
     assert not proc.alive()
     deadline = time.monotonic() + 5
-    while not _gone(child) and time.monotonic() < deadline:
+    while pid_alive(child) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert _gone(child)
+    assert not pid_alive(child)
 
 
 def test_an_exited_process_is_reported_with_its_log(tmp_path: Path) -> None:
@@ -79,14 +71,14 @@ def test_a_child_dies_when_its_parent_is_killed(tmp_path: Path) -> None:
     parent = LoggedProcess(cmd, env, tmp_path / "p.log")
     child = int(_wait_for_line(parent, "child ").split()[1])
     try:
-        assert not _gone(child)
+        assert pid_alive(child)
         os.kill(parent.pid, signal.SIGKILL)
         parent.proc.wait(timeout=10)
         deadline = time.monotonic() + 5
-        while not _gone(child) and time.monotonic() < deadline:
+        while pid_alive(child) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert _gone(child)
+        assert not pid_alive(child)
     finally:
         parent.stop()
-        if not _gone(child):  # the failure above: leave no sleeper behind
+        if pid_alive(child):  # the failure above: leave no sleeper behind
             os.kill(child, signal.SIGKILL)

@@ -12,7 +12,8 @@ from pathlib import Path
 import httpx
 import pytest
 
-from services.processes import free_port, pid_alive
+from pipeline.parallel import pid_alive
+from services.processes import free_port
 from tests.services.worker.conftest import SECRET, wait_for
 
 pytestmark = pytest.mark.slow
