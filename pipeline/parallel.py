@@ -140,8 +140,8 @@ def _may_start_processes() -> Iterator[multiprocessing.context.BaseContext]:
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
     os.environ.update(_ONE_THREAD)
     # A Celery prefork child is marked daemonic, and multiprocessing then refuses to start
-    # children (they could outlive it). These cannot: a pool's processes exit on their own
-    # when their parent's pipe closes, and process_pool joins them before it returns.
+    # children (they could outlive it). These cannot: each exits when this process does
+    # (_pool_child), and process_pool joins them before it returns.
     me._config["daemon"] = False
     try:
         yield ctx
@@ -181,15 +181,15 @@ def _start_all(pool: ProcessPoolExecutor, workers: int) -> None:
 @contextmanager
 def kept_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     """A pool of at least ``workers`` processes, as :func:`process_pool` makes them, kept up
-    after the block for this process's next call (they exit with it: their fork server's
-    pipes close). A pool a child of this process inherited is not used (its threads stayed in
-    the parent); a smaller one is replaced; one broken by a lost process raises
-    BrokenProcessPool here, once, and is replaced on the next call."""
+    after the block for this process's next call (they exit with it, as every pool process
+    does). A pool a child of this process inherited is not used (its threads stayed in the
+    parent); a smaller one is replaced; one broken by a lost process raises BrokenProcessPool
+    here, once, and is replaced on the next call."""
     global _kept
     check_workers(workers)
     if multiprocessing.current_process()._config.get("daemon", False):
-        # A Celery prefork child forks its pools: a kept child would inherit the write end
-        # of its own task pipe, so it would not see this process go away; start one per call.
+        # A Celery prefork child forks its pools, copies of itself as it was at that moment;
+        # they are started per call there, as before, not kept for its later tasks.
         with process_pool(workers) as pool:
             yield pool
         return
