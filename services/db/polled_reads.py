@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import Connection, bindparam, exists, func, select
+from sqlalchemy import Connection, Select, bindparam, exists, func, select
 
 from services.db.driver_sql import DriverQuery
 from services.db.tables import ApiToken, CaptureSession, Run, RunStep, Trial
@@ -28,16 +28,19 @@ _TOKEN_LIVE = exists().where(ApiToken.id == bindparam("token_id"), ApiToken.revo
 _TOTAL = func.count().over().label("total")
 
 _LIVE = DriverQuery(select(ApiToken.id).where(_TOKEN_LIVE))
-_OWNED_RUN = DriverQuery(
-    select(*Run.__table__.columns)
-    .join(Trial, Run.trial_id == Trial.id)
-    .join(CaptureSession, Trial.session_id == CaptureSession.id)
-    .where(
-        Run.id == bindparam("run_id"),
-        CaptureSession.owner_id == bindparam("owner_id"),
-        _TOKEN_LIVE,
+
+
+def _owned_runs(*extra: Any) -> Select[Any]:
+    """Runs (with ``extra`` columns) of sessions the owner has, while the token is live."""
+    return (
+        select(*Run.__table__.columns, *extra)
+        .join(Trial, Run.trial_id == Trial.id)
+        .join(CaptureSession, Trial.session_id == CaptureSession.id)
+        .where(CaptureSession.owner_id == bindparam("owner_id"), _TOKEN_LIVE)
     )
-)
+
+
+_OWNED_RUN = DriverQuery(_owned_runs().where(Run.id == bindparam("run_id")))
 _STEPS_OF_RUN = DriverQuery(
     select(*RunStep.__table__.columns)
     .where(RunStep.run_id == bindparam("run_id"))
@@ -45,14 +48,8 @@ _STEPS_OF_RUN = DriverQuery(
 )
 _NEWEST_FIRST = (Run.created_at.desc(), Run.id.desc())
 _TRIAL_RUNS = DriverQuery(
-    select(*Run.__table__.columns, _TOTAL)
-    .join(Trial, Run.trial_id == Trial.id)
-    .join(CaptureSession, Trial.session_id == CaptureSession.id)
-    .where(
-        Run.trial_id == bindparam("trial_id"),
-        CaptureSession.owner_id == bindparam("owner_id"),
-        _TOKEN_LIVE,
-    )
+    _owned_runs(_TOTAL)
+    .where(Run.trial_id == bindparam("trial_id"))
     .order_by(*_NEWEST_FIRST)
     .limit(DEFAULT_LIMIT)
 )
