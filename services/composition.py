@@ -14,7 +14,7 @@ import logging
 from fastapi import FastAPI
 
 from services.api.app import create_app
-from services.settings import Settings, get_settings
+from services.settings import SECRET_FILE, Settings, get_settings
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +38,9 @@ def serve(host: str, port: int, settings: Settings | None = None) -> None:
 
     settings = settings or get_settings()
     settings.ensure_dirs()
+    if settings.secret_key is None:  # made now, on first start, not at the first video link
+        settings.signing_key()
+        log.info("video links are signed with the key kept in %s", settings.data_dir / SECRET_FILE)
     upgrade_head(settings.database_url)
     partials = LocalArtifactStore.from_settings(settings).remove_partials()
     if partials:

@@ -164,6 +164,8 @@ async def get_current_user(
             limiter.failed(client)
             raise _unauthorized("invalid or revoked token")
         cached, user = cache.put(digest, token), token.user
+    # Which token asked: signed video links are bound to it (services.api.routes.media).
+    request.state.token_id = cached.token_id
     now = utcnow()
     if accounts.touch_due(cached.last_used_at, now):
         # A write, at most once a minute per token: on a thread even for a GET, as it may

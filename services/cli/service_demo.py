@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import secrets
 import signal
 import subprocess
 import sys
@@ -47,19 +46,8 @@ def _demo_env(data_dir: Path) -> dict[str, str]:
         env.pop(var, None)
     env["MARKERFLOW_DATA_DIR"] = str(data_dir)
     env["MARKERFLOW_DEFAULT_POSE"] = "stub"
-    env.setdefault("MARKERFLOW_SECRET_KEY", _secret(data_dir))
+    # No MARKERFLOW_SECRET_KEY: serve keeps a random one in the demo's data dir.
     return env
-
-
-def _secret(data_dir: Path) -> str:
-    """A per-demo-dir random secret, kept so tokens stay valid across `--keep` runs."""
-    path = data_dir / "secret_key"
-    if path.is_file():
-        return path.read_text().strip()
-    value = secrets.token_urlsafe(32)
-    path.write_text(value)
-    path.chmod(0o600)
-    return value
 
 
 def _wait_healthy(base_url: str, proc: subprocess.Popen[bytes], log: Path) -> None:
@@ -173,9 +161,7 @@ def service_demo(keep: bool = False, port: int = 8000) -> None:
     proc = subprocess.Popen(_serve_command(port), env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
         _wait_healthy(base_url, proc, log_path)
-        settings = Settings(
-            data_dir=data_dir, secret_key=env["MARKERFLOW_SECRET_KEY"], environment="test"
-        )
+        settings = Settings(data_dir=data_dir, environment="test")
         token = _demo_token(settings.database_url)
         zip_path = _run_flow(base_url, token, data_dir)
         typer.echo(f"artifacts:  {settings.artifacts_dir}")

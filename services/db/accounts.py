@@ -146,6 +146,13 @@ def token_is_live(db: Session, token_id: int) -> bool:
     return conn.exec_driver_sql(sql, params).first() is not None
 
 
+def live_token_owner(db: Session, token_id: int) -> int | None:
+    """The id of the user owning token `token_id` while it is live (not revoked), or None."""
+    return db.scalar(
+        select(ApiToken.user_id).where(ApiToken.id == token_id, ApiToken.revoked_at.is_(None))
+    )
+
+
 def authenticate_token(db: Session, plaintext: str, *, now: datetime | None = None) -> User | None:
     """The user owning this live token, or None (see find_live_token).
 

@@ -94,10 +94,15 @@ def test_production_accepts_a_real_secret(monkeypatch: pytest.MonkeyPatch) -> No
     assert "s3cr3t" not in repr(settings)
 
 
-def test_local_default_secret_only_warns(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("MARKERFLOW_ENVIRONMENT", "local")
-    with pytest.warns(UserWarning, match="MARKERFLOW_SECRET_KEY"):
-        Settings()
+@pytest.mark.parametrize("environment", ["local", "test", "staging"])
+@pytest.mark.parametrize("secret", [DEFAULT_SECRET, "CHANGEME", "short-key", "a" * 40])
+def test_guessable_secret_is_refused_everywhere(
+    monkeypatch: pytest.MonkeyPatch, environment: str, secret: str
+) -> None:
+    monkeypatch.setenv("MARKERFLOW_ENVIRONMENT", environment)
+    monkeypatch.setenv("MARKERFLOW_SECRET_KEY", secret)
+    with pytest.raises(ValidationError, match="MARKERFLOW_SECRET_KEY .*unset it"):
+        get_settings()
 
 
 def test_ensure_dirs(tmp_path: Path) -> None:

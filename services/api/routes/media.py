@@ -2,7 +2,10 @@
 run's 2D keypoints per camera as JSON, for the overlay drawn over them.
 
 A <video> element cannot send the bearer token, so `GET /trials/{id}/videos` (which needs
-it) hands out URLs signed with the server's secret key; the stream accepts either.
+it) hands out URLs signed with the server's key (services.settings: MARKERFLOW_SECRET_KEY or a
+random key kept in the data folder, never a default). A link is bound to the token that asked
+for it: it opens nothing once that token is revoked or its owner loses the trial, and it
+expires within minutes. The stream accepts a signed link or the bearer token itself.
 """
 
 from __future__ import annotations
@@ -47,17 +50,18 @@ from services.storage import ArtifactStore
 
 router = APIRouter(tags=["media"])
 
-#: How long a signed video URL stays valid (a page open longer fetches new ones).
-VIDEO_URL_TTL_S = 6 * 3600
+#: How long a signed video URL stays valid; the dashboard fetches new ones when a link lapses.
+VIDEO_URL_TTL_S = 15 * 60
 CameraPath = Annotated[str, Path(min_length=1, max_length=64)]
+#: A signature is HMAC-SHA256 in lowercase hex; anything else is refused before any compare.
+SIGNATURE_PATTERN = "^[0-9a-f]{64}$"
 _CAMERA_DIR = re.compile(r"/cam(\d+)/[^/]+$")
 _bearer = HTTPBearer(auto_error=False)
 
 
-def _signature(settings: Settings, trial_id: int, camera: str, expires: int) -> str:
-    message = f"video:{trial_id}:{camera}:{expires}".encode()
-    key = settings.secret_key.get_secret_value().encode()
-    return hmac.new(key, message, hashlib.sha256).hexdigest()
+def _signature(settings: Settings, trial_id: int, camera: str, viewer: int, expires: int) -> str:
+    message = f"video:{trial_id}:{camera}:{viewer}:{expires}".encode()
+    return hmac.new(settings.signing_key(), message, hashlib.sha256).hexdigest()
 
 
 def _videos(db: Session, trial: Trial) -> list[Upload]:
@@ -77,7 +81,8 @@ def list_trial_videos(
         path = request.app.url_path_for(
             "stream_trial_video", trial_id=str(trial.id), camera=upload.camera
         )
-        signature = _signature(settings, trial.id, upload.camera, expires)
+        viewer = request.state.token_id
+        signature = _signature(settings, trial.id, upload.camera, viewer, expires)
         data.append(
             TrialVideo(
                 camera=upload.camera,
@@ -87,7 +92,7 @@ def list_trial_videos(
                 height=upload.height,
                 fps=upload.fps,
                 frame_count=upload.frame_count,
-                url=f"{path}?expires={expires}&signature={signature}",
+                url=f"{path}?viewer={viewer}&expires={expires}&signature={signature}",
                 url_expires_at=datetime.fromtimestamp(expires, UTC),
             )
         )
@@ -105,24 +110,43 @@ class _VideoTarget:
 ShortSessionDep = Annotated[Session, Depends(get_db, scope="function")]
 
 
+def _signed_trial(
+    db: Session, settings: Settings, trial_id: int, camera: str, link: tuple[int, int, str]
+) -> Trial | None:
+    """The trial a signed link opens: its signature must match, it must not have expired (nor
+    claim to last longer than a link is issued for), and the token it was issued to must still
+    be live and own the trial."""
+    viewer, expires, signature = link
+    now = time.time()
+    expected = _signature(settings, trial_id, camera, viewer, expires)
+    valid = hmac.compare_digest(signature.encode(), expected.encode())
+    owner = accounts.live_token_owner(db, viewer) if valid else None
+    if not valid or not now <= expires <= now + VIDEO_URL_TTL_S + 60 or owner is None:
+        raise ApiError(
+            status.HTTP_403_FORBIDDEN,
+            "signature",
+            "this video link has expired or is invalid; reload the page for a new one",
+        )
+    return capture.get_owned_trial(db, owner_id=owner, trial_id=trial_id)
+
+
 def _video_target(
     trial_id: PathId,
     camera: CameraPath,
     db: ShortSessionDep,
     settings: SettingsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
-    expires: Annotated[int | None, Query(ge=0, description="from a signed URL")] = None,
-    signature: Annotated[str | None, Query(max_length=64, description="from a signed URL")] = None,
+    viewer: Annotated[
+        int | None, Query(ge=1, le=2**62, description="from a signed URL: the token it is for")
+    ] = None,
+    expires: Annotated[int | None, Query(ge=0, le=2**62, description="from a signed URL")] = None,
+    signature: Annotated[
+        str | None, Query(pattern=SIGNATURE_PATTERN, description="from a signed URL")
+    ] = None,
 ) -> _VideoTarget:
     if signature is not None:
-        expected = _signature(settings, trial_id, camera, expires or 0)
-        if (expires or 0) < time.time() or not hmac.compare_digest(signature, expected):
-            raise ApiError(
-                status.HTTP_403_FORBIDDEN,
-                "signature",
-                "this video link has expired or is invalid; reload the page for a new one",
-            )
-        trial = db.get(Trial, trial_id)
+        link = (viewer or 0, expires or 0, signature)
+        trial = _signed_trial(db, settings, trial_id, camera, link)
     else:
         user = accounts.authenticate_token(db, credentials.credentials) if credentials else None
         if user is None:
@@ -152,6 +176,11 @@ def _video_target(
     responses={
         200: {"content": {"video/mp4": {}, "video/webm": {}}},
         206: {"description": "the byte range the `Range` header asked for"},
+        401: {"description": "neither a bearer token nor a `signature` was sent"},
+        403: {
+            "description": "a `signature` was sent that is wrong, has expired, or was issued "
+            "to a token that has since been revoked"
+        },
         416: {"description": "the range lies outside the file"},
     },
 )

@@ -109,7 +109,9 @@ def test_models_not_installed_are_refused_with_the_fetch_command(
 
 
 def test_server_paths_are_redacted(tmp_path: Path) -> None:
-    settings = Settings(environment="test", secret_key="x" * 20, data_dir=tmp_path / "d")
+    settings = Settings(
+        environment="test", secret_key="test-signing-key-x20-abcdef", data_dir=tmp_path / "d"
+    )
     message = f"{settings.artifacts_dir}/sessions/1/a.npz is missing; see /usr/lib/x/y.py"
     shown = redact_paths(message, settings)
     assert str(tmp_path) not in shown and "/usr/lib" not in shown

@@ -3,6 +3,8 @@ copy of videos browsers cannot decode, and a run's 2D keypoints as JSON."""
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
 import tempfile
 import time
@@ -20,11 +22,12 @@ from pipeline.pose.result import PoseResult
 from pipeline.pose.stub import BODY25_INDEX
 from services.api import playable_video
 from services.api.playable_video import fourcc
+from services.api.routes.media import VIDEO_URL_TTL_S
 from services.db import artifacts
 from services.db.engine import session_scope
 from services.db.enums import ArtifactKind, StepName
 from services.db.tables import Trial
-from services.settings import Settings
+from services.settings import DEFAULT_SECRET, Settings
 from services.storage import LocalArtifactStore, artifact_key
 from tests.services.api.factory import API, Account, Api, video_bytes
 
@@ -151,6 +154,14 @@ def _keys(store: LocalArtifactStore) -> list[str]:
     return [str(p.relative_to(store.root)) for p in store.root.rglob("*") if p.is_file()]
 
 
+def _forged(path: str, trial_id: int, camera: str, key: bytes, viewer: int) -> str:
+    """A link signed as an attacker who guessed `key` would sign it, old or new format."""
+    expires = int(time.time()) + 600
+    message = f"video:{trial_id}:{camera}:{viewer}:{expires}".encode()
+    signature = hmac.new(key, message, hashlib.sha256).hexdigest()
+    return f"{path}?viewer={viewer}&expires={expires}&signature={signature}"
+
+
 def test_video_routes_check_ownership_and_signatures(
     api: Api, alice: Account, bob: Account, tmp_path: Path
 ) -> None:
@@ -159,27 +170,63 @@ def test_video_routes_check_ownership_and_signatures(
     query = parse_qs(urlsplit(url).query)
     path = urlsplit(url).path
     assert path == f"{API}/trials/{trial_id}/videos/cam0"
-    assert int(query["expires"][0]) > time.time() + 3600
+    # Links expire within minutes, not hours.
+    assert (
+        time.time() + 60
+        < int(query["expires"][0])
+        <= time.time() + VIDEO_URL_TTL_S
+        <= (time.time() + 1800)
+    )
 
     assert api.client.get(url).status_code == 200
     # Another user's trial is not found, listed or streamed with their own token.
     for route in (f"{API}/trials/{trial_id}/videos", path):
         assert api.client.get(route, headers=bob.headers).status_code == 404
     assert api.client.get(path).status_code == 401
-    # A signature for one camera, trial or expiry does not open another.
+    viewer, expires, signature = (query[k][0] for k in ("viewer", "expires", "signature"))
+    bob_viewer = api.ok(api.client.get(f"{API}/auth/tokens", headers=bob.headers))["data"][0]["id"]
+    # A signature for one camera, trial, viewer or expiry does not open another.
     forged = [
-        f"{path}?expires={int(query['expires'][0]) + 1}&signature={query['signature'][0]}",
+        f"{path}?viewer={viewer}&expires={int(expires) + 1}&signature={signature}",
         f"{API}/trials/{trial_id}/videos/cam1?{urlsplit(url).query}",
-        f"{path}?expires={int(time.time()) - 1}&signature={query['signature'][0]}",
-        f"{path}?expires={query['expires'][0]}&signature={'0' * 64}",
+        f"{path}?viewer={viewer}&expires={int(time.time()) - 1}&signature={signature}",
+        f"{path}?viewer={viewer}&expires={expires}&signature={'0' * 64}",
+        f"{path}?viewer={bob_viewer}&expires={expires}&signature={signature}",
+        f"{path}?expires={expires}&signature={signature}",  # the old, unbound format
+        # Signed with the old public default, or any other guessable key.
+        *(
+            _forged(path, trial_id, "cam0", key, int(viewer))
+            for key in (DEFAULT_SECRET.encode(), b"", b"secret", b"test-secret-not-default!")
+        ),
     ]
     for bad in forged:
         response = api.client.get(bad)
         assert response.status_code == 403, (bad, response.text)
         assert response.json()["detail"]["field"] == "signature"
+    # A signature that is not lowercase hex (e.g. non-ASCII) is a 422, never a 500.
+    for odd in ("%C3%A9", "A" * 64, "0" * 65, "%00" * 64):
+        response = api.client.get(f"{path}?viewer={viewer}&expires={expires}&signature={odd}")
+        assert response.status_code == 422, (odd, response.text)
     # A camera without a video answers 404 naming it.
     missing = api.client.get(f"{API}/trials/{trial_id}/videos/cam1", headers=alice.headers)
     assert missing.status_code == 404 and "cam1" in missing.json()["detail"]["message"]
+
+
+def test_a_revoked_token_closes_its_video_links(api: Api, alice: Account, tmp_path: Path) -> None:
+    trial_id = _trial_with_videos(api, alice, {"cam0": video_bytes(tmp_path)})
+    issued = api.ok(
+        api.client.post(f"{API}/auth/tokens", json={"name": "viewer"}, headers=alice.headers),
+        201,
+    )
+    second = {"Authorization": f"Bearer {issued['token']}"}
+    page = api.ok(api.client.get(f"{API}/trials/{trial_id}/videos", headers=second))
+    url = page["data"][0]["url"]
+    mine = _signed_urls(api, alice, trial_id)["cam0"]
+    assert api.client.get(url).status_code == 200
+    api.ok(api.client.delete(f"{API}/auth/tokens/{issued['id']}", headers=alice.headers), 204)
+    assert api.client.get(url).status_code == 403
+    # The links alice's other token asked for are not touched.
+    assert api.client.get(mine).status_code == 200
 
 
 def _seed_keypoints(

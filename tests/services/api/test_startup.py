@@ -23,7 +23,9 @@ class WarmableDispatcher(RecordingDispatcher):
 
 
 def _settings(tmp_path: Path) -> Settings:
-    return Settings(environment="test", data_dir=tmp_path / "data", secret_key="s" * 32)
+    return Settings(
+        environment="test", data_dir=tmp_path / "data", secret_key="test-signing-key-s32-abcdef"
+    )
 
 
 def test_a_warm_app_builds_its_routes_and_warms_the_queue_before_serving(tmp_path: Path) -> None:

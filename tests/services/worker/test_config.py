@@ -31,7 +31,9 @@ from services.worker.queues import (
 
 
 def _settings(tmp_path: Path, **kwargs) -> Settings:
-    return Settings(data_dir=tmp_path, environment="test", secret_key="s" * 24, **kwargs)
+    return Settings(
+        data_dir=tmp_path, environment="test", secret_key="test-signing-key-s24-abcdef", **kwargs
+    )
 
 
 def test_long_task_configuration(tmp_path: Path) -> None:

@@ -102,7 +102,7 @@ def test_the_dispatcher_says_when_the_queue_is_down(db_url: str, tmp_path: Path)
         database_url=db_url,
         redis_url=f"redis://127.0.0.1:{port}/0",
         environment="test",
-        secret_key="s" * 24,
+        secret_key="test-signing-key-s24-abcdef",
     )
     started = time.monotonic()
     with pytest.raises(DispatchError, match="did not take run"):

@@ -65,7 +65,9 @@ def test_task_names_queues_limits_and_moved_steps_are_the_tables() -> None:
 
 
 def test_one_task_per_step_with_its_signature(tmp_path: Path) -> None:
-    app = create_celery(Settings(data_dir=tmp_path, environment="test", secret_key="s" * 24))
+    app = create_celery(
+        Settings(data_dir=tmp_path, environment="test", secret_key="test-signing-key-s24-abcdef")
+    )
     for step in STEPS:
         task = app.tasks[f"markerflow.{step.name}"]
         assert isinstance(task, tasks.StepTask)
@@ -104,7 +106,9 @@ def test_an_added_step_joins_the_chain(monkeypatch, tmp_path: Path) -> None:
     )
     static_only = dataclasses.replace(extra, name="still_check", roles=frozenset({"static"}))
     monkeypatch.setattr(steps, "STEPS", (*STEPS[:at], extra, static_only, *STEPS[at:]))
-    app = create_celery(Settings(data_dir=tmp_path, environment="test", secret_key="s" * 24))
+    app = create_celery(
+        Settings(data_dir=tmp_path, environment="test", secret_key="test-signing-key-s24-abcdef")
+    )
     dynamic = _names(run_chain(app, RunPlan(7, 1, TrialKind.DYNAMIC, ("cam0",)), "f"))
     static = _names(run_chain(app, RunPlan(8, 1, TrialKind.STATIC, ("cam0",)), "g"))
     head = ["markerflow.pose", "markerflow.triangulation", "markerflow.enhancement"]

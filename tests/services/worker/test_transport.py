@@ -147,7 +147,10 @@ def test_the_broker_and_the_embedded_results_use_sqlite_wal(tmp_path: Path) -> N
     assert _journal_mode(path) == "wal"
 
     settings = Settings(
-        data_dir=tmp_path / "data", redis_url=None, environment="test", secret_key="s" * 32
+        data_dir=tmp_path / "data",
+        redis_url=None,
+        environment="test",
+        secret_key="test-signing-key-s32-abcdef",
     )
     settings.ensure_dirs()
     app = create_celery(settings)

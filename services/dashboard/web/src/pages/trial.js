@@ -250,9 +250,14 @@ export async function trialPage(ctx) {
     }
     // The run shown may have changed meanwhile; then its own call draws.
     if (!ctx.alive || playback !== clock || !videos.data.length) return;
-    const panel = videosPanel({ videos: videos.data, keypoints, playback: clock, t0 });
+    const panel = videosPanel({ videos: videos.data, keypoints, playback: clock, t0, renew: renewVideo });
     live.push(() => panel.dispose());
     replace(videosBox, card('Videos and 2D keypoints', panel.el));
+  }
+
+  /** A fresh signed link for one camera's video (GET /trials/{id}/videos), or undefined. */
+  async function renewVideo(camera) {
+    return (await getJson(`/trials/${trialId}/videos`)).data.find((v) => v.camera === camera);
   }
 
   /** Before any keypoints: the videos alone, on a clock of the first one's frames. */
@@ -265,7 +270,7 @@ export async function trialPage(ctx) {
     const first = videos?.data[0];
     if (!ctx.alive || playback || !first?.fps || !first.frame_count) return;
     const clock = createPlayback(Array.from({ length: first.frame_count }, (_, i) => i / first.fps));
-    const panel = videosPanel({ videos: videos.data, keypoints: null, playback: clock, t0: 0 });
+    const panel = videosPanel({ videos: videos.data, keypoints: null, playback: clock, t0: 0, renew: renewVideo });
     playback = clock;
     live.push(() => panel.dispose(), () => clock.dispose());
     replace(videosBox, card('Videos', clock.el, panel.el));

@@ -169,7 +169,10 @@ function draw(canvas, shapes) {
 
 // --- one camera -------------------------------------------------------------------------------
 
-function createTile(video, keypoints, names, t0) {
+/** Signed video links expire within minutes; one that has (or nearly has) is renewed. */
+const RENEW_MARGIN_MS = 60_000;
+
+function createTile(video, keypoints, names, t0, renew) {
   const fps = keypoints?.fps ?? video.fps ?? 30;
   const timing = { t0, fps, firstFrame: keypoints?.first_frame ?? 0 };
   const el = h('video', {
@@ -236,7 +239,22 @@ function createTile(video, keypoints, names, t0) {
   const observer = new ResizeObserver(resize);
   observer.observe(box);
   el.addEventListener('loadedmetadata', resize);
-  el.addEventListener('error', () => {
+  let renewing = false;
+  el.addEventListener('error', async () => {
+    // A link that lapsed while the page stayed open answers 403: fetch a fresh one and carry
+    // on (the clock's next follow() seeks the new source back to its frame).
+    const lapsed = Date.now() >= Date.parse(video.url_expires_at) - RENEW_MARGIN_MS;
+    if (renew && lapsed && !renewing) {
+      renewing = true;
+      const fresh = await renew(video.camera).catch(() => null);
+      renewing = false;
+      if (fresh?.url) {
+        video = fresh;
+        el.src = fresh.url;
+        replace(error);
+        return;
+      }
+    }
     replace(error, `cannot play this video (${el.error?.message || `media error ${el.error?.code}`})`);
   });
 
@@ -298,10 +316,10 @@ function createTile(video, keypoints, names, t0) {
  * `videos`: GET /trials/{id}/videos' data; `keypoints`: GET /runs/{id}/keypoints-2d (or null);
  * `playback`: the page's clock (createPlayback); `t0`: its first time.
  */
-export function videosPanel({ videos, keypoints, playback, t0 }) {
+export function videosPanel({ videos, keypoints, playback, t0, renew = null }) {
   const names = keypoints?.keypoint_names ?? [];
   const byCamera = new Map((keypoints?.cameras ?? []).map((c) => [c.camera, c]));
-  const tiles = videos.map((v) => createTile(v, byCamera.get(v.camera) ?? null, names, t0));
+  const tiles = videos.map((v) => createTile(v, byCamera.get(v.camera) ?? null, names, t0, renew));
   const grid = h('div', { class: 'video-grid', id: 'video-grid' }, tiles.map((t) => t.tile));
 
   const picker = h(
