@@ -55,8 +55,11 @@ services:
   api:
     <<: *markerflow
     # Two processes: one is bound to a core by the GIL (see README, Concurrency).
+    # No proxy is trusted for X-Forwarded-For (uvicorn trusts 127.0.0.1 by default): behind
+    # one, name its address here so the rate limit counts each client's own address.
     command: ["uvicorn", "--factory", "services.composition:create_production_app",
-              "--host", "0.0.0.0", "--port", "8000", "--workers", "2"]
+              "--host", "0.0.0.0", "--port", "8000", "--workers", "2",
+              "--no-proxy-headers"]
     ports:
       - "8000:8000"
     depends_on:

@@ -117,6 +117,36 @@ def _seen(report: dict[str, Any]) -> dict[str, Any]:
         "warnings": tri.get("warnings", []),
         "ik_marker_rms_mm": report["steps"].get("ik", {}).get("marker_rms_mm", {}).get("mean"),
         "scaled_on": report["steps"].get("scaling", {}).get("scaled_on"),
+        "uncertainty": _stated(report),
+        "trust_flags": [
+            f["message"] for f in report["steps"].get("uncertainty", {}).get("flags", [])
+        ],
+    }
+
+
+def _stated(report: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """The run's stated interval per DOF of :data:`DOFS` (empty when it stated none)."""
+    dofs = report["steps"].get("uncertainty", {}).get("dofs", {})
+    return {
+        d: {k: dofs[d][k] for k in ("sigma_deg", "bound95_deg", "measured_deg")}
+        for d in DOFS
+        if d in dofs
+    }
+
+
+def interval_coverage(seen: dict[str, Any]) -> dict[str, Any] | None:
+    """How many of a subset's DOFs have their distance to the whole rig's result inside the
+    subset's own stated 95% bound (and 1-sigma): with no truth, the whole rig stands in."""
+    stated = seen.get("uncertainty") or {}
+    distance = (seen.get("rmse_vs_all_deg") or {}).get("per_dof", {})
+    dofs = [d for d in DOFS if d in stated and d in distance]
+    if not dofs:
+        return None
+    return {
+        "dofs": len(dofs),
+        "in_95": float(np.mean([distance[d] <= stated[d]["bound95_deg"] for d in dofs])),
+        "in_1sigma": float(np.mean([distance[d] <= stated[d]["sigma_deg"] for d in dofs])),
+        "mean_sigma_deg": float(np.mean([stated[d]["sigma_deg"] for d in dofs])),
     }
 
 
@@ -196,6 +226,8 @@ def run(
                 seen["rmse_vs_all_deg"] = rmse_deg(clocks[cams][t], base[t])
                 if seen["rmse_vs_all_deg"]["mean"] is not None:
                     means.append(seen["rmse_vs_all_deg"]["mean"])
+                if cams != tuple(cameras):
+                    seen["interval_coverage"] = interval_coverage(seen)
             entry["trials"][t] = seen
         entry["rmse_vs_all_deg"] = float(np.mean(means)) if means else None
         result["subsets"][label(cams)] = entry
@@ -237,7 +269,45 @@ def summary(result: dict[str, Any]) -> str:
     for name, d in result["disjoint"].items():
         rmse = d["rmse_deg"]
         lines.append(f"| disjoint {name} | {'' if rmse is None else f'{rmse:.1f}'} | | | | | |")
-    return "\n".join(lines)
+    return "\n".join([*lines, "", *interval_table(result)])
+
+
+def interval_table(result: dict[str, Any]) -> list[str]:
+    """Per subset: its mean stated 1-sigma and how many DOFs' distance to the whole rig lies
+    inside its own intervals; then per DOF, each subset's distance against its 95% bound."""
+    rig = "+".join(result["cameras"])
+    lines = [
+        "| cameras | mean 1-sigma (deg) | DOFs within 95% bound | within 1-sigma | flags |",
+        "|---|---|---|---|---|",
+    ]
+    per_dof = [
+        "| DOF | " + " | ".join(result["subsets"]) + " |",
+        "|---" * (len(result["subsets"]) + 1) + "|",
+    ]
+    rows: dict[str, list[str]] = {d: [] for d in result["dofs"]}
+    for name, entry in result["subsets"].items():
+        for t, seen in entry["trials"].items():
+            stated = seen.get("uncertainty") or {}
+            cov = seen.get("interval_coverage")
+            sigma = np.mean([v["sigma_deg"] for v in stated.values()]) if stated else None
+            in_95 = "" if cov is None else f"{100 * cov['in_95']:.0f}%"
+            in_68 = "" if cov is None else f"{100 * cov['in_1sigma']:.0f}%"
+            lines.append(
+                f"| {name} ({t}) | {'' if sigma is None else f'{sigma:.1f}'} "
+                f"| {'rig' if name == rig else in_95} | {in_68} "
+                f"| {len(seen.get('trust_flags') or [])} |"
+            )
+            distance = (seen.get("rmse_vs_all_deg") or {}).get("per_dof", {})
+            for d in rows:
+                if d in stated:
+                    dist = distance.get(d)
+                    cell = f"±{stated[d]['bound95_deg']:.1f}"
+                    rows[d].append(cell if name == rig or dist is None else f"{dist:.1f} / {cell}")
+                else:
+                    rows[d].append("")
+    per_dof += [f"| {d} | " + " | ".join(v) + " |" for d, v in rows.items()]
+    note = "per DOF: distance to the whole rig / the subset's own 95% bound (deg)"
+    return [*lines, "", note, *per_dof]
 
 
 def write_json(result: dict[str, Any], path: Path) -> None:

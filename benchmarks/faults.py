@@ -3,6 +3,9 @@ it recovers, with no human step.
 
 Faults, each on a real run (a rendered two-camera static trial, stub pose detector):
 - `worker_kill9`: kill -9 of the worker's main process while the pose step runs.
+- `redis_worker_kill9`: the same with Redis as the broker (a private redis-server), a second
+  run queued behind the first; the supervisor must redeliver the dead worker's task at once,
+  not after the visibility timeout (the bound: `RECOVERY_BOUND_S`).
 - `pool_child_kill9`: kill -9 of the pool process running the task.
 - `api_kill_mid_upload`: kill -9 of serve while a video streams in; restart, retry the upload.
 - `broker_restart`: the Redis broker (a private, append-only redis-server) stopped for 2 s
@@ -13,13 +16,14 @@ Faults, each on a real run (a rendered two-camera static trial, stub pose detect
 to recovery (the run done, or the retried upload
 stored), and the runs lost (not done in time) and duplicated (more than one run, or an
 artifact stored twice). Then the hostile-input corpus (benchmarks.hostile_inputs) over HTTP:
-how many cases, how many answered 5xx, and any that got another code than expected.
+how many cases, how many answered 5xx, and any that got another code than expected; and
+`big_bodies` (benchmarks.big_bodies): the server's memory while 192 MB bodies are refused.
 """
 
 from __future__ import annotations
 
-import json
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -30,102 +34,31 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-from sqlalchemy import func, select
 
+from benchmarks.big_bodies import big_bodies
+from benchmarks.fault_runs import (
+    CAMERAS,
+    finish,
+    new_trial,
+    scene,
+    start_run_and_wait_for_pose,
+    video,
+)
 from benchmarks.fault_stack import PrivateRedis, ServeStack, wait_for
 from benchmarks.hostile_inputs import Ids, cases, request_args
-from pipeline.synthetic.sessions import SessionConfig, write_session
-from services.client import Client
-from services.db.engine import session_scope
-from services.db.tables import Artifact, Run
 
-RUN_TIMEOUT_S = 240.0
-CAMERAS = ("cam0", "cam1")
+#: From a worker's kill -9 to its run done (issue 27).
+RECOVERY_BOUND_S = 60.0
 
 
-def scene(root: Path) -> Path:
-    """Two cameras, 960x540, a 2 s static trial (as tests/e2e's, which the stub detects)."""
-    session = root / "session"
-    if not (session / "session.json").is_file():
-        write_session(
-            session,
-            SessionConfig(motions=("static",), seed=11, duration_s=2.0, resolution=(960, 540)),
-        )
-    return session
-
-
-def _calibration(session: Path) -> dict[str, Any]:
-    doc = json.loads((session / "session.json").read_text())
-    calibration = doc["calibration"]
-    return (
-        json.loads((session / calibration).read_text())
-        if isinstance(calibration, str)
-        else calibration
-    )
-
-
-def _video(session: Path, camera: str) -> Path:
-    doc = json.loads((session / "session.json").read_text())
-    return session / doc["trials"][0]["videos"][camera]
-
-
-def new_trial(api: Client, session: Path, *, upload: bool = True) -> tuple[int, int, int]:
-    """(subject, session, trial) ids of a fresh static trial, its videos uploaded."""
-    subject = api.create_subject("faults", 1.75, 70.0)
-    made = api.create_session(subject["id"], _calibration(session))
-    trial = api.create_trial(made["id"], "static", "static")
-    if upload:
-        for camera in CAMERAS:
-            api.upload(trial["id"], camera, _video(session, camera))
-    return subject["id"], made["id"], trial["id"]
-
-
-def _duplicates(stack: ServeStack, trial_id: int) -> int:
-    with session_scope(stack.settings.database_url) as db:
-        runs = db.scalar(select(func.count()).select_from(Run).where(Run.trial_id == trial_id))
-        doubled = db.execute(
-            select(Artifact.storage_key)
-            .join(Run, Run.id == Artifact.run_id)
-            .where(Run.trial_id == trial_id)
-            .group_by(Artifact.storage_key)
-            .having(func.count() > 1)
-        ).all()
-    return max(0, (runs or 0) - 1) + len(doubled)
-
-
-def _step(api: Client, run_id: int, name: str) -> dict[str, Any]:
-    return next(s for s in api.run(run_id)["steps"] if s["name"] == name)
-
-
-def _finish(api: Client, stack: ServeStack, run_id: int, trial_id: int, t0: float) -> dict:
-    try:
-        run = api.wait_run(run_id, timeout_s=RUN_TIMEOUT_S)
-    except Exception as exc:  # noqa: BLE001 (a timeout is a result here: the run was lost)
-        return {"recovery_s": None, "runs_lost": 1, "runs_duplicated": 0, "error": str(exc)}
-    done = run["status"] == "done"
-    return {
-        "recovery_s": round(time.monotonic() - t0, 1) if done else None,
-        "runs_lost": 0 if done else 1,
-        "runs_duplicated": _duplicates(stack, trial_id),
-        "pose_attempts": _step(api, run_id, "pose")["attempts"],
-        "run_status": run["status"],
-        "error": run.get("error_message"),
-    }
-
-
-def _start_run_and_wait_for_pose(api: Client, session: Path) -> tuple[int, int]:
-    _, _, trial_id = new_trial(api, session)
-    run_id = api.process_trial(trial_id)["id"]
-    wait_for(lambda: _step(api, run_id, "pose")["status"] == "running", 120, "the pose step")
-    # Just inside the step: with a warm worker the stub pose step of this scene can finish
-    # within a second, and a kill after it would find nothing to redeliver.
-    time.sleep(0.2)
-    return trial_id, run_id
-
-
-def worker_kill(stack: ServeStack, session: Path, *, child: bool) -> dict[str, Any]:
+def worker_kill(
+    stack: ServeStack, session: Path, *, child: bool, behind: int = 0
+) -> dict[str, Any]:
+    """`behind`: runs queued behind the killed one; each must finish too, once."""
     with stack.client() as api:
-        trial_id, run_id = _start_run_and_wait_for_pose(api, session)
+        others = [new_trial(api, session)[2] for _ in range(behind)]  # ready before the run
+        trial_id, run_id = start_run_and_wait_for_pose(api, session)
+        queued = [(other, api.process_trial(other)["id"]) for other in others]
         if child:
             victims = stack.pool_children()
             if not victims:
@@ -135,13 +68,62 @@ def worker_kill(stack: ServeStack, session: Path, *, child: bool) -> dict[str, A
             pid = stack.worker_pid() or 0
         os.kill(pid, signal.SIGKILL)
         t0 = time.monotonic()
-        back = None
+        back, at_kill = None, None
         if not child:  # the supervisor's restart, as /health sees it
+            at_kill = _degraded_within(stack, 5.0)
             back = round(wait_for(lambda: _restarted(stack), 120, "the worker's restart"), 1)
-        result = _finish(api, stack, run_id, trial_id, t0)
+        result = finish(api, stack, run_id, trial_id, t0)
+        for other_trial, other_run in queued:
+            other = finish(api, stack, other_run, other_trial, t0)
+            result["runs_lost"] += other["runs_lost"]
+            result["runs_duplicated"] += other["runs_duplicated"]
+        result["runs"] = 1 + len(queued)
+        result["health_degraded_after_s"] = at_kill
         result["worker_back_s"] = back
         result["health_after"] = stack.health()["worker"]
         return {"killed_pid": pid, **result}
+
+
+def _redelivered(stack: ServeStack) -> list[int]:
+    """The supervisor's count of redelivered tasks, per restart, from serve's log."""
+    log = (stack.tmp / "serve.log").read_text(errors="replace")
+    return [int(n) for n in re.findall(r"(\d+) task\(s\) redelivered", log)]
+
+
+def redis_worker_kill(tmp: Path, session: Path, redis_url: str | None = None) -> dict[str, Any]:
+    """worker_kill on a serve whose broker is Redis (`redis_url`, or a private redis-server),
+    with the default visibility timeout: only the supervisor's redelivery can beat the bound."""
+    broker = None
+    if redis_url is None:
+        broker = PrivateRedis(tmp / "redis")
+        broker.start()
+        redis_url = broker.url
+    stack = ServeStack(tmp / "stack", redis_url=redis_url)
+    try:
+        stack.start()
+        result = worker_kill(stack, session, child=False, behind=1)
+        recovery = result.get("recovery_s")
+        return {
+            **result,
+            "broker": "private redis-server" if broker else redis_url,
+            "redelivered_at_restart": _redelivered(stack),
+            "recovery_bound_s": RECOVERY_BOUND_S,
+            "within_bound": recovery is not None and recovery <= RECOVERY_BOUND_S,
+        }
+    finally:
+        stack.stop()
+        if broker is not None:
+            broker.stop()
+
+
+def _degraded_within(stack: ServeStack, timeout_s: float) -> float | None:
+    """Seconds until /health said `degraded` (the kill takes a moment to land), or None."""
+    try:
+        return round(
+            wait_for(lambda: stack.health()["status"] == "degraded", timeout_s, "degraded"), 2
+        )
+    except TimeoutError:
+        return None
 
 
 def _restarted(stack: ServeStack) -> bool:
@@ -155,7 +137,7 @@ def baseline(stack: ServeStack, session: Path) -> dict[str, Any]:
         _, _, trial_id = new_trial(api, session)
         t0 = time.monotonic()
         run_id = api.process_trial(trial_id)["id"]
-        return _finish(api, stack, run_id, trial_id, t0)
+        return finish(api, stack, run_id, trial_id, t0)
 
 
 def _held_multipart(
@@ -191,7 +173,7 @@ def api_kill_mid_upload(stack: ServeStack, session: Path) -> dict[str, Any]:
 
     def send() -> None:
         try:
-            body = _held_multipart(_video(session, "cam0"), halfway, killed)
+            body = _held_multipart(video(session, "cam0"), halfway, killed)
             outcome["status"] = httpx.put(
                 url, content=body, headers=headers, timeout=60
             ).status_code
@@ -211,7 +193,7 @@ def api_kill_mid_upload(stack: ServeStack, session: Path) -> dict[str, Any]:
     partials = [str(p) for p in stack.settings.artifacts_dir.rglob(".*.part")]
     with stack.client() as api:
         rows = api.request("GET", f"/trials/{trial_id}/uploads").json()["count"]
-        retried = api.upload(trial_id, "cam0", _video(session, "cam0"))
+        retried = api.upload(trial_id, "cam0", video(session, "cam0"))
         recovery = time.monotonic() - t0
         after = api.request("GET", f"/trials/{trial_id}/uploads").json()["count"]
     return {
@@ -233,12 +215,12 @@ def broker_restart(tmp: Path, session: Path) -> dict[str, Any]:
     try:
         stack.start()
         with stack.client() as api:
-            trial_id, run_id = _start_run_and_wait_for_pose(api, session)
+            trial_id, run_id = start_run_and_wait_for_pose(api, session)
             broker.stop()
             t0 = time.monotonic()
             time.sleep(2.0)
             broker.start()
-            return _finish(api, stack, run_id, trial_id, t0)
+            return finish(api, stack, run_id, trial_id, t0)
     finally:
         stack.stop()
         broker.stop()
@@ -268,10 +250,10 @@ def disk_full(tmp: Path, session: Path) -> dict[str, Any]:
                 free = os.statvfs(store).f_bavail * os.statvfs(store).f_frsize
                 filler = store / "filler"
                 filler.write_bytes(b"\0" * max(0, free - 64 * 1024))
-                video = _video(session, "cam0")
+                clip = video(session, "cam0")
                 refused = httpx.put(
                     f"{stack.base_url}/api/v1/trials/{trial_id}/uploads/cam0",
-                    files={"file": ("v.mp4", video.read_bytes(), "application/octet-stream")},
+                    files={"file": ("v.mp4", clip.read_bytes(), "application/octet-stream")},
                     headers={"Authorization": f"Bearer {stack.token()}"},
                     timeout=60,
                 )
@@ -280,9 +262,9 @@ def disk_full(tmp: Path, session: Path) -> dict[str, Any]:
                 filler.unlink()
                 t0 = time.monotonic()
                 for camera in CAMERAS:
-                    api.upload(trial_id, camera, _video(session, camera))
+                    api.upload(trial_id, camera, video(session, camera))
                 run_id = api.process_trial(trial_id)["id"]
-                result = _finish(api, stack, run_id, trial_id, t0)
+                result = finish(api, stack, run_id, trial_id, t0)
                 return {
                     **result,
                     "refused_status": refused.status_code,
@@ -318,18 +300,21 @@ def _guarded(name: str, results: dict[str, Any], measure: Callable[[], dict[str,
         results[name] = {"error": f"{type(exc).__name__}: {exc}"[:500]}
 
 
-def run(workdir: Path, only: tuple[str, ...] = ()) -> dict[str, Any]:
-    """Every fault (or those in `only`) and the hostile corpus; the JSON report."""
+def run(workdir: Path, only: tuple[str, ...] = (), redis_url: str | None = None) -> dict[str, Any]:
+    """Every fault (or those in `only`) and the hostile corpus; the JSON report.
+    `redis_url`: the Redis of `redis_worker_kill9` (default: a private redis-server)."""
     workdir.mkdir(parents=True, exist_ok=True)
     session = scene(workdir / "scene")
     wanted = set(only) or {
         "no_fault",
         "worker_kill9",
+        "redis_worker_kill9",
         "pool_child_kill9",
         "api_kill_mid_upload",
         "broker_restart",
         "disk_full",
         "hostile_inputs",
+        "big_bodies",
     }
     results: dict[str, Any] = {}
     stack = ServeStack(workdir / "embedded")
@@ -338,6 +323,7 @@ def run(workdir: Path, only: tuple[str, ...] = ()) -> dict[str, Any]:
         on_stack: dict[str, Callable[[], dict[str, Any]]] = {
             "no_fault": lambda: baseline(stack, session),
             "hostile_inputs": lambda: hostile_corpus(stack, session),
+            "big_bodies": lambda: big_bodies(stack),
             "worker_kill9": lambda: worker_kill(stack, session, child=False),
             "pool_child_kill9": lambda: worker_kill(stack, session, child=True),
             "api_kill_mid_upload": lambda: api_kill_mid_upload(stack, session),
@@ -347,6 +333,12 @@ def run(workdir: Path, only: tuple[str, ...] = ()) -> dict[str, Any]:
                 _guarded(name, results, measure)
     finally:
         stack.stop()
+    if "redis_worker_kill9" in wanted:
+        _guarded(
+            "redis_worker_kill9",
+            results,
+            lambda: redis_worker_kill(workdir / "redis-kill", session, redis_url),
+        )
     if "broker_restart" in wanted:
         _guarded("broker_restart", results, lambda: broker_restart(workdir / "broker", session))
     if "disk_full" in wanted:

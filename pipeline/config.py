@@ -23,11 +23,13 @@ from typing import Any, Literal, NamedTuple, get_args, get_origin, get_type_hint
 from pipeline.errors import ConfigError, PipelineError
 from pipeline.parallel import default_workers
 from pipeline.stage_configs import (
+    MAX_TASK_WEIGHT,
     EnhancerConfig,
     FilterConfig,
     IKConfig,
     ScalingConfig,
     SyncConfig,
+    UncertaintyConfig,
     ViewAgreementConfig,
 )
 
@@ -68,6 +70,7 @@ class RunConfig:
     enhancer: EnhancerConfig = field(default_factory=EnhancerConfig)
     scaling: ScalingConfig = field(default_factory=ScalingConfig)
     ik: IKConfig = field(default_factory=IKConfig)
+    uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
     #: Processes for IK (a trial cut into chunks) and for the dynamic trials of a session; one
     #: per core by default. A resource: not stored, not hashed, not in ``to_dict``.
     ik_workers: int = field(default_factory=default_workers, metadata={"stored": False})
@@ -128,12 +131,23 @@ LIMITS: dict[str, Limits] = {
     "sync.min_overlap_frames": Limits(ge=3, le=100_000),
     "sync.min_peak_correlation": Limits(ge=-1, le=1),
     "sync.min_peak_margin": Limits(ge=0, le=2),
-    "sync.min_motion": Limits(ge=0),
+    "sync.min_motion": Limits(
+        ge=0,
+        le=10,
+        description="the least spread (std) of a camera's keypoint speed, in body sizes per "
+        "frame summed over the keypoints, for the cameras to be synchronized",
+    ),
     "triangulation.min_confidence": Limits(ge=0, le=1),
     "triangulation.max_reproj_px": Limits(gt=0, le=10_000),
     "triangulation.views.error_multiple": Limits(gt=0, le=1000),
     "triangulation.views.outlier_ratio": Limits(gt=0, le=1000),
     "triangulation.views.max_flagged_gap_s": Limits(ge=0, le=60),
+    "triangulation.views.left_right.min_gain": Limits(
+        ge=1, le=100, description="how many times better a left/right swap must agree"
+    ),
+    "triangulation.views.left_right.min_gain_px": Limits(
+        ge=0, le=1000, description="and by how many pixels"
+    ),
     "triangulation.views.left_right.passes": Limits(ge=1, le=100),
     "filter.cutoff_hz": Limits(gt=0, le=500, description="Butterworth low-pass cutoff (Hz)"),
     "filter.order": Limits(ge=2, le=16),
@@ -145,16 +159,45 @@ LIMITS: dict[str, Limits] = {
     "enhancer.max_gap_s": Limits(ge=0, le=60),
     "enhancer.min_valid_frames": Limits(ge=1, le=100_000),
     "enhancer.intra_op_threads": Limits(ge=1, le=256),
-    "scaling.min_factor": Limits(gt=0, le=10),
-    "scaling.max_factor": Limits(gt=0, le=10),
+    "scaling.min_factor": Limits(
+        gt=0, le=10, description="the smallest plausible scale factor; below max_factor"
+    ),
+    "scaling.max_factor": Limits(
+        gt=0, le=10, description="the largest plausible scale factor; above min_factor"
+    ),
     "scaling.max_left_right_mismatch": Limits(ge=0, le=10),
     "scaling.max_height_mismatch": Limits(ge=0, le=10),
     "scaling.static_window.window_s": Limits(gt=0, le=600),
-    "scaling.static_window.min_window_s": Limits(gt=0, le=600),
+    "scaling.static_window.min_window_s": Limits(
+        gt=0, le=600, description="the shortest still window tried; at most window_s"
+    ),
+    "scaling.static_window.window_step_s": Limits(
+        gt=0, le=60, description="how much shorter each next window tried is"
+    ),
+    "scaling.static_window.start_threshold_mm": Limits(
+        gt=0, le=1000, description="the first stillness threshold tried; at most max_threshold_mm"
+    ),
+    "scaling.static_window.threshold_step_mm": Limits(
+        gt=0, le=1000, description="how much the threshold grows at each try"
+    ),
+    "scaling.static_window.max_threshold_mm": Limits(
+        gt=0, le=1000, description="the largest stillness threshold tried"
+    ),
     "scaling.static_window.min_marker_fraction": Limits(ge=0, le=1),
     "scaling.static_window.min_frames": Limits(ge=1, le=100_000),
     "scaling.static_window.smoothing_cutoff_hz": Limits(gt=0, le=500),
+    "uncertainty.mode": Limits(description="'auto' states a per-DOF interval; 'off' skips it"),
+    "uncertainty.samples": Limits(ge=0, le=64, description="resampled 2D-noise re-solves"),
+    "uncertainty.ik_budget": Limits(
+        gt=0, le=20, description="the re-solves' IK frames, as a multiple of the trial's own"
+    ),
+    "uncertainty.poorly_observed_deg": Limits(gt=0, le=180),
+    "uncertainty.seed": Limits(ge=0, le=2**31 - 1),
     "ik.accuracy": Limits(gt=0, le=1),
+    "ik.task_weights": Limits(
+        description="[name, weight] pairs overriding the IK setup's weights; each weight "
+        f">= 0 and <= {MAX_TASK_WEIGHT:g} (0: off)"
+    ),
     "ik.min_markers_per_frame": Limits(ge=1, le=1000),
 }
 

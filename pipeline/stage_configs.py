@@ -8,7 +8,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Final, Literal
 
-from pipeline.errors import FilteringError, SyncError
+from pipeline.errors import (
+    FilteringError,
+    InverseKinematicsError,
+    ScalingError,
+    StaticTrialError,
+    SyncError,
+)
 
 # Gap filling (pipeline.gaps).
 
@@ -40,7 +46,7 @@ class SyncConfig:
     coarse_keypoints: int = 10
     coarse_tolerance: float = 1.5
     max_candidates: int = 3
-    #: ``auto`` scans every lag when its best rival is within this factor of the winner.
+    #: ``auto`` reports ``ambiguous`` when its best rival is within this factor of the winner.
     clear_margin: float = 1.1
     min_confidence: float = 0.3
     min_overlap_frames: int = 30
@@ -172,6 +178,24 @@ class StaticWindowConfig:
     #: Low-pass applied before measuring motion; ``None`` measures the raw trajectories.
     smoothing_cutoff_hz: float | None = 1.0
 
+    def __post_init__(self) -> None:
+        # The search loops shorten the window and raise the threshold by these steps.
+        if not 0 < self.min_window_s <= self.window_s:
+            raise StaticTrialError(
+                f"static_window: min_window_s {self.min_window_s:g} must be > 0 and at most "
+                f"window_s {self.window_s:g}"
+            )
+        if not (self.window_step_s > 0 and self.threshold_step_mm > 0):
+            raise StaticTrialError(
+                "static_window: window_step_s and threshold_step_mm must be > 0, got "
+                f"{self.window_step_s:g} and {self.threshold_step_mm:g}"
+            )
+        if not 0 < self.start_threshold_mm <= self.max_threshold_mm:
+            raise StaticTrialError(
+                f"static_window: start_threshold_mm {self.start_threshold_mm:g} must be > 0 and "
+                f"at most max_threshold_mm {self.max_threshold_mm:g}"
+            )
+
 
 # OpenSim scaling and IK (pipeline.opensim.scaling, pipeline.opensim.ik).
 
@@ -189,12 +213,21 @@ class ScalingConfig:
     static_pose_ik: bool = True
     opensim_log_level: str = "info"
 
+    def __post_init__(self) -> None:
+        if not 0 < self.min_factor < self.max_factor:
+            raise ScalingError(
+                f"min_factor {self.min_factor:g} must be > 0 and below max_factor "
+                f"{self.max_factor:g}; every scale factor outside them is refused"
+            )
+
 
 #: Both Pose2Sim IK setups hold L5_S1_Flex_Ext at 0 with weight 0.1. OpenSim divides the marker
 #: weights by their sum but not coordinate-task weights, so that prior outweighs every marker
 #: ~100x and locks lumbar flexion: 10 deg of true flexion came out as 0.1 deg, 6 mm off the
 #: markers. The torso markers determine it well, so the task is off by default.
 TASK_WEIGHTS = (("L5_S1_Flex_Ext", 0.0),)
+#: The setups' own weights are 1-20; far above, one task drowns every other.
+MAX_TASK_WEIGHT = 1e6
 
 
 @dataclass(frozen=True)
@@ -212,3 +245,29 @@ class IKConfig:
     task_weights: tuple[tuple[str, float], ...] = TASK_WEIGHTS
     min_markers_per_frame: int = 1
     opensim_log_level: str = "info"
+
+    def __post_init__(self) -> None:
+        bad = [(n, w) for n, w in self.task_weights if not 0 <= w <= MAX_TASK_WEIGHT]
+        if bad:
+            name, weight = bad[0]
+            raise InverseKinematicsError(
+                f"task_weights: {name}'s weight {weight:g} must be >= 0 and <= "
+                f"{MAX_TASK_WEIGHT:g} (0 turns the task off)"
+            )
+
+
+@dataclass(frozen=True)
+class UncertaintyConfig:
+    """The uncertainty step (pipeline.uncertainty): ``mode`` "auto" runs it, "off" skips it.
+    Each trial is re-solved with each camera left out (3 or more cameras) and ``samples``
+    times with its 2D keypoints resampled from the run's own reprojection residuals, all
+    through triangulation, filtering, enhancement and IK; IK only on a subset of frames, so
+    that the re-solves together solve ``ik_budget`` times the trial's own IK frames. A DOF
+    whose stated 1-sigma exceeds ``poorly_observed_deg`` is flagged. ``seed``: the resampling's,
+    so a run is reproducible."""
+
+    mode: Literal["auto", "off"] = "auto"
+    samples: int = 4
+    ik_budget: float = 1.0
+    poorly_observed_deg: float = 5.0
+    seed: int = 0

@@ -131,6 +131,12 @@ def _ik(i: StepInputs) -> dict[str, Any]:
     )
 
 
+def _uncertainty(i: StepInputs) -> dict[str, Any]:
+    from pipeline.uncertainty.step import step_uncertainty
+
+    return step_uncertainty(i.session, i.trial, i.out, i.config, i.model)
+
+
 STEPS: tuple[Step, ...] = (
     # The longest step: one ONNX pass per video frame (18,000 frames for 10 min at 30 fps).
     Step(
@@ -147,7 +153,10 @@ STEPS: tuple[Step, ...] = (
         "triangulation",
         _triangulation,
         reads=("pose/{camera}.npz", "pose/{camera}_people.npy"),
-        writes=(File("keypoints.trc", "keypoints_trc"),),
+        writes=(
+            File("keypoints.trc", "keypoints_trc"),
+            File("triangulation_views.npz", "views_2d"),
+        ),
         requires=("pose",),
         substeps=("sync", "triangulation", "filtering"),
     ),
@@ -176,6 +185,19 @@ STEPS: tuple[Step, ...] = (
             File("kinematics_marker_errors.sto", "ik_errors"),
         ),
         requires=("enhancement",),
+        soft_s=1800,
+        hard_s=1860,
+        roles=frozenset({"dynamic", "self_scaling"}),
+        needs_model=True,
+    ),
+    # Re-solves of the trial (cameras left out, 2D keypoints resampled) on a subset of frames:
+    # about the IK step's own time by default (uncertainty.ik_budget).
+    Step(
+        "uncertainty",
+        _uncertainty,
+        reads=("triangulation_views.npz", "kinematics.mot", "model/scaled_lstm.osim"),
+        writes=(File("uncertainty.json", "uncertainty_json"),),
+        requires=("ik",),
         soft_s=1800,
         hard_s=1860,
         roles=frozenset({"dynamic", "self_scaling"}),

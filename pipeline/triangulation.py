@@ -12,11 +12,32 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import combinations
 
 import numpy as np
 
 from pipeline.camera import Camera
 from pipeline.errors import InputShapeError, TriangulationError
+
+#: Two cameras closer than this see from one place: no depth can come from the pair.
+MIN_CAMERA_SPACING_M = 0.01
+
+
+def check_camera_spacing(cameras: Sequence[Camera], source: str = "calibration") -> None:
+    """TriangulationError naming the first two ``cameras`` whose centres are under
+    :data:`MIN_CAMERA_SPACING_M` apart (a camera entered twice, or its extrinsics copied):
+    rays from one point meet nowhere, and every later step fails for the wrong reason."""
+    centres = [cam.centre_m for cam in cameras]
+    for i, j in combinations(range(len(cameras)), 2):
+        gap = float(np.linalg.norm(centres[i] - centres[j]))
+        if not gap >= MIN_CAMERA_SPACING_M:
+            a, b = cameras[i].name, cameras[j].name
+            raise TriangulationError(
+                f"{source}: cameras {a} and {b} are at the same place ({gap * 1000:.1f} mm "
+                f"apart; at least {MIN_CAMERA_SPACING_M * 1000:.0f} mm are needed to "
+                f"triangulate); one camera's extrinsics were likely copied to the other: "
+                f"recalibrate {b} or fix its R and t"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +71,7 @@ def _check_inputs(
         )
     if pts.shape[0] < 2:
         raise TriangulationError(f"triangulation needs at least 2 cameras, got {pts.shape[0]}")
+    check_camera_spacing(cameras)
     return pts, conf
 
 
@@ -65,6 +87,8 @@ def dlt_rows(uv: np.ndarray, used: np.ndarray, P: np.ndarray) -> np.ndarray:
 def solve_weighted_dlt(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """rows ``(N, C, 2, 4)``, weights ``(N, C)`` -> points ``(N, 3)`` (NaN if degenerate)."""
     n = rows.shape[0]
+    if n == 0:  # nothing seen in two views (a camera that detected nobody)
+        return np.empty((0, 3))
     A = (rows * weights[:, :, None, None]).reshape(n, -1, 4)
     h = np.linalg.svd(A, full_matrices=False)[2][:, -1, :]
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -14,6 +14,8 @@ keypoint often miss each other by more than Pose2Sim's 15 px. So, for one synced
 4. A camera whose pairs reproject ``outlier_ratio`` times worse than the pairs without it is
    named in the report (its calibration or its detector is likely off) and its views are
    down-weighted by that ratio.
+5. Two cameras whose views reproject far better exchanged are named in the report's
+   warnings (:func:`swapped_cameras`): the keypoints went to the wrong camera.
 """
 
 from __future__ import annotations
@@ -44,6 +46,11 @@ class TrialPoints:
     points: np.ndarray
     flagged: np.ndarray
     report: dict[str, Any]
+    #: ``(C, T, K, 3)`` the views as triangulated: left/right fixed, outlier cameras'
+    #: confidence lowered (pipeline.uncertainty resamples these); ``threshold_px`` the
+    #: rejection threshold used.
+    views: np.ndarray | None = None
+    threshold_px: float | None = None
 
 
 def _median(values: np.ndarray) -> float:
@@ -85,6 +92,59 @@ def camera_errors(
     return out, warn
 
 
+#: Two cameras' views are reported swapped when exchanging them reprojects this many times
+#: better than as named...
+SWAP_GAIN = 3.0
+#: ...and the rig as named reprojects worse than this (px): a fine rig has nothing to find.
+SWAP_MIN_PX = 1.0
+#: The worst pairs tried, on this many frames spread over the trial (enough for a median).
+SWAP_PAIRS_TRIED = 3
+SWAP_FRAMES = 300
+
+
+def swapped_cameras(
+    keypoints: np.ndarray,
+    cameras: Sequence[Camera],
+    pairs: dict[tuple[int, int], float],
+    min_confidence: float,
+) -> dict[str, Any] | None:
+    """``(C, T, K, 3)`` keypoints -> the two cameras whose views look exchanged (a video or
+    keypoint file given to the wrong camera, or two names swapped in the calibration), or
+    None: of the ``SWAP_PAIRS_TRIED`` worst-reprojecting ``pairs``, the one whose exchange
+    lowers the rig's median reprojection error the most, if by ``SWAP_GAIN`` times."""
+    ranked = sorted(((e, p) for p, e in pairs.items() if np.isfinite(e)), reverse=True)
+    n_frames = keypoints.shape[1]
+    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, SWAP_FRAMES)).astype(int))
+    kp = keypoints[:, frames]
+
+    def rig_px(order: list[int]) -> float:
+        views = kp[order]
+        return _median(
+            triangulate(
+                views[..., :2], views[..., 2], cameras, min_confidence, None
+            ).reprojection_error_px
+        )
+
+    as_named = rig_px(list(range(len(cameras))))
+    if not ranked or not as_named > SWAP_MIN_PX:
+        return None
+    best: tuple[float, int, int] | None = None
+    for _, (i, j) in ranked[:SWAP_PAIRS_TRIED]:
+        order = list(range(len(cameras)))
+        order[i], order[j] = j, i
+        swapped = rig_px(order)
+        if swapped * SWAP_GAIN < as_named and (best is None or swapped < best[0]):
+            best = (swapped, i, j)
+    if best is None:
+        return None
+    swapped, i, j = best
+    return {
+        "cameras": [cameras[i].name, cameras[j].name],
+        "as_named_px": as_named,
+        "swapped_px": swapped,
+    }
+
+
 def _interpolate_flagged(
     points: np.ndarray, flagged: np.ndarray, max_gap_frames: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -118,6 +178,15 @@ def triangulate_trial(
         kp, swaps = fix_left_right(kp, cameras, min_confidence, cfg.left_right)
     pairs = pair_errors(kp, cameras, min_confidence)
     per_camera, warn = camera_errors(pairs, names, cfg.outlier_ratio)
+    swap = swapped_cameras(np.asarray(keypoints, dtype=float), cameras, pairs, min_confidence)
+    if swap is not None:
+        a, b = swap["cameras"]
+        warn.append(
+            f"cameras {a} and {b} look swapped: their keypoints reproject "
+            f"{swap['as_named_px']:.1f} px as named but {swap['swapped_px']:.1f} px exchanged; "
+            f"check which video or keypoint file went to {a} and which to {b}, or the "
+            "calibration's camera names"
+        )
     weighted = kp.copy()
     for c, name in enumerate(names):  # a camera that stands out counts less, never nothing
         ratio = per_camera[name]["ratio_to_others"]
@@ -153,6 +222,7 @@ def triangulate_trial(
             "per_camera": per_camera,
             "pairs_px": {f"{names[i]}+{names[j]}": e for (i, j), e in pairs.items()},
             "warnings": warn,
+            "swapped_cameras": swap,
             "flagged_points": int(tri.flagged.sum()),
             "flagged_frames": int(tri.flagged.any(axis=1).sum()),
             "interpolated_points": int(interpolated.sum()),
@@ -161,4 +231,4 @@ def triangulate_trial(
                 for c, name in enumerate(names)
             },
         }
-    return TrialPoints(points, tri.flagged & ~interpolated, report)
+    return TrialPoints(points, tri.flagged & ~interpolated, report, weighted, float(threshold))

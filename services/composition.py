@@ -10,6 +10,7 @@ embedded worker (services.worker.embedded) on this machine.
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 from fastapi import FastAPI
 
@@ -26,8 +27,22 @@ def create_production_app() -> FastAPI:
     return create_app(settings, dispatcher=CeleryDispatcher(settings=settings), warm=True)
 
 
-def serve(host: str, port: int, settings: Settings | None = None) -> None:
-    """Migrate the database, start the worker, then serve the API until interrupted."""
+def proxy_options(forwarded_allow_ips: str) -> dict[str, Any]:
+    """uvicorn's options for `X-Forwarded-For`: believed only from the proxies named
+    (comma-separated addresses or networks, `*` for any); none named, never. uvicorn's own
+    default believes it from 127.0.0.1, so any local process could pick its client address
+    (and step around the failed-authentication limit)."""
+    trusted = forwarded_allow_ips.strip()
+    if not trusted:
+        return {"proxy_headers": False}
+    return {"proxy_headers": True, "forwarded_allow_ips": trusted}
+
+
+def serve(
+    host: str, port: int, settings: Settings | None = None, *, forwarded_allow_ips: str = ""
+) -> None:
+    """Migrate the database, start the worker, then serve the API until interrupted.
+    `forwarded_allow_ips`: see proxy_options."""
     import uvicorn
 
     from services.db.migrate import upgrade_head
@@ -55,6 +70,6 @@ def serve(host: str, port: int, settings: Settings | None = None) -> None:
             health_probe=QueueProbe(settings, supervisor=supervisor),
             warm=True,
         )
-        uvicorn.run(app, host=host, port=port)
+        uvicorn.run(app, host=host, port=port, **proxy_options(forwarded_allow_ips))
     finally:
         supervisor.stop()

@@ -43,7 +43,8 @@ class Settings(BaseSettings):
     artifacts_dir: Path = Path()
     redis_url: str | None = None
     max_upload_bytes: PositiveInt = 2 * GIB
-    #: Largest JSON request body (413 above it); a calibration of 64 cameras is ~40 kB.
+    #: Largest request body but an upload's, counted before authentication (413 above it);
+    #: a calibration of 64 cameras is ~40 kB.
     max_json_bytes: PositiveInt = 1024**2
     #: Deepest nesting of objects and arrays in a JSON body (413 deeper).
     max_json_depth: PositiveInt = 32

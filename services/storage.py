@@ -32,6 +32,8 @@ ARTIFACT_EXTENSIONS: dict[ArtifactKind, str] = {
     ArtifactKind.SCALED_OSIM: "osim",
     ArtifactKind.REPORT_JSON: "json",
     ArtifactKind.IK_ERRORS: "sto",
+    ArtifactKind.VIEWS_2D: "npz",
+    ArtifactKind.UNCERTAINTY_JSON: "json",
 }
 #: What each kind of upload is stored as (first: the default). Keypoints are an NPZ or a zip
 #: of one camera's OpenPose JSON folder, kept as what they are.

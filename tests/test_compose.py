@@ -16,7 +16,7 @@ SERVICES = COMPOSE["services"]
 
 def _env(name: str) -> dict[str, str]:
     env = dict(SERVICES[name]["environment"])
-    env["MARKERFLOW_SECRET_KEY"] = "x" * 48  # compose requires it from the operator
+    env["MARKERFLOW_SECRET_KEY"] = "compose-tests-key-0123456789abcdef"  # from the operator
     return env
 
 

@@ -24,6 +24,8 @@ import opensim as osim
 from models.registry import load_registry
 from pipeline.errors import MarkerSetError, ScalingError
 from pipeline.model_assets import registry_errors
+from pipeline.opensim.markersets import MARKERSET_FILES as _MARKERSETS
+from pipeline.opensim.markersets import MARKERSETS
 from pipeline.opensim.model import MODEL_FILE, MODEL_NAME, load_model
 from pipeline.trajectories import MarkerTrajectories
 
@@ -40,26 +42,6 @@ class MarkerSetFiles:
     scaling_setup: Path
     ik_setup: Path
     renames: tuple[tuple[str, str], ...] = ()
-
-
-# The LSTM IK setup "withoutHands" is "withHands" minus the six finger tasks (RThumb, ...),
-# which no enhancer output provides; everything else (weights, coordinate tasks) is identical.
-_MARKERSETS: dict[str, tuple[str, str, str, tuple[tuple[str, str], ...]]] = {
-    "lstm": (
-        "Markers_LSTM.xml",
-        "Scaling_Setup_Pose2Sim_LSTM.xml",
-        "IK_Setup_Pose2Sim_withoutHands_LSTM.xml",
-        (),
-    ),
-    # Pose2Sim names the hip midpoint CHip; markerflow calls it midHip.
-    "body25": (
-        "Markers_Body25.xml",
-        "Scaling_Setup_Pose2Sim_Body25.xml",
-        "IK_Setup_Pose2Sim_Body25.xml",
-        (("midHip", "CHip"),),
-    ),
-}
-MARKERSETS: tuple[str, ...] = tuple(_MARKERSETS)
 
 
 @registry_errors()

@@ -23,8 +23,10 @@ Where several people appear, the subject is chosen by
 from __future__ import annotations
 
 import json
+import math
 import re
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,8 +35,19 @@ import numpy as np
 from pipeline.errors import KeypointFileError
 from pipeline.io.atomic import atomic_path
 from pipeline.pose.layouts import BODY_25, BODY_25B, Layout, get_layout, layout_for_count
+from pipeline.pose.npy_members import NpyMember, npy_member, scan_triples, triples
 from pipeline.pose.result import PoseResult
 from pipeline.pose.tracking import TrackingConfig, select_subject
+
+#: Frames a keypoint file may hold, NPZ or zipped JSON folder alike: 100k frames is half an
+#: hour at 60 fps.
+MAX_FRAMES = 100_000
+#: An NPZ's keypoints may inflate to this: 100k frames of four COCO-WholeBody people in
+#: float32 (the worker holds a few float64 copies of it).
+MAX_NPZ_BYTES = 1024 * 1024 * 1024
+#: Larger coordinates are no pixel of any camera (an 8K frame is 7,680 px wide).
+MAX_COORDINATE_PX = 100_000.0
+_MAX_SCALAR_BYTES = 4096
 
 _FRAME_NUMBER = re.compile(r"(\d+)(?!.*\d)")
 
@@ -42,6 +55,10 @@ _FRAME_NUMBER = re.compile(r"(\d+)(?!.*\d)")
 #: keypoints at those indices do not. Median misfit, as a fraction of the person's size.
 _BODY25_MISFIT_BELOW = 0.04
 _BODY25B_MISFIT_ABOVE = 0.08
+
+
+class KeypointLimitError(KeypointFileError):
+    """A keypoint file is over a limit (frames, inflated bytes): too large, not malformed."""
 
 
 def frame_order(names: list[str], where: str) -> list[int]:
@@ -191,42 +208,45 @@ def openpose_frames(
         else np.zeros((0, layout.n_keypoints, 3))
         for ps in frames
     ]
+    for name, people in zip(names, candidates, strict=True):
+        _check_coordinates(people, name)
     return PoseResult(_pick(candidates, layout, tracking), layout, source, fps)
 
 
+def _check_coordinates(keypoints: np.ndarray, where: str) -> None:
+    """``(..., K, 3)`` with missing points marked: refuse pixel coordinates no camera gives."""
+    present = keypoints[..., 2] > 0
+    largest = float(np.abs(keypoints[present][:, :2]).max()) if present.any() else 0.0
+    _refuse_absurd(largest, where)
+
+
+def _refuse_absurd(largest_px: float, where: str) -> None:
+    if largest_px > MAX_COORDINATE_PX:
+        raise KeypointFileError(
+            f"{where}: keypoint coordinates reach {largest_px:.3g} px, beyond "
+            f"+-{MAX_COORDINATE_PX:.0f} px; keypoints must be pixels of the camera's image "
+            "(x right, y down): export them again in pixels"
+        )
+
+
 def read_keypoints_npz(path: Path, tracking: TrackingConfig | None = None) -> PoseResult:
-    """One camera's NPZ (keys in the module docstring) -> :class:`PoseResult`."""
+    """One camera's NPZ (keys in the module docstring) -> :class:`PoseResult`. Its headers
+    are checked against its stored bytes and its limits first (:func:`inspect_keypoints_npz`),
+    so no header can make this allocate more than :data:`MAX_NPZ_BYTES`."""
     path = Path(path)
+    summary = inspect_keypoints_npz(path)
     try:
         with np.load(path, allow_pickle=False) as data:
-            raw = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as exc:
+            kp = np.asarray(data["keypoints"], dtype=float)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise KeypointFileError(f"cannot read {path} as .npz: {exc}") from exc
-    missing = [k for k in ("keypoints", "layout") if k not in raw]
-    if missing:
-        raise KeypointFileError(
-            f"{path} lacks {', '.join(missing)}; it needs keypoints (T, K, 3) and layout (str)"
-        )
-    layout = get_layout(str(raw["layout"]))
-    kp = np.asarray(raw["keypoints"], dtype=float)
-    k = layout.n_keypoints
-    if kp.ndim not in (3, 4) or kp.shape[-2:] != (k, 3):
-        raise KeypointFileError(
-            f"{path}: keypoints have shape {kp.shape}; {layout.name} needs (T, {k}, 3) "
-            f"or (T, P, {k}, 3)"
-        )
+    layout = summary.layout
     kp = _mark_missing(kp)
+    _check_coordinates(kp, path.name)
     if kp.ndim == 4:
         present = [frame[(frame[..., 2] > 0).any(axis=-1)] for frame in kp]
         kp = _pick(present, layout, tracking)
-    fps = float(raw["fps"]) if "fps" in raw else None
-    return PoseResult(kp, layout, str(path), fps)
-
-
-_NPY_HEADERS = {
-    (1, 0): np.lib.format.read_array_header_1_0,
-    (2, 0): np.lib.format.read_array_header_2_0,
-}
+    return PoseResult(kp, layout, str(path), summary.fps)
 
 
 @dataclass(frozen=True)
@@ -234,44 +254,94 @@ class NpzSummary:
     layout: Layout
     n_frames: int
     fps: float | None
+    #: Keypoints present (finite, confidence > 0); None when the values were not scanned.
+    n_present: int | None = None
 
 
-def inspect_keypoints_npz(path: Path) -> NpzSummary:
+def _scalar(zf: zipfile.ZipFile, name: str, where: str) -> np.ndarray:
+    """A one-value member (``layout``, ``fps``), loaded once its header proves it small."""
+    member = npy_member(zf, name, where)
+    if math.prod(member.shape) != 1 or member.data_bytes > _MAX_SCALAR_BYTES:
+        raise KeypointFileError(
+            f"{where}: {name} holds {member.dtype} {member.shape}; it must be one value"
+        )
+    with zf.open(name) as fh:
+        return np.load(fh, allow_pickle=False).reshape(())
+
+
+def _check_limits(member: NpyMember, where: str) -> None:
+    frames = member.shape[0]
+    if frames > MAX_FRAMES:
+        raise KeypointLimitError(
+            f"{where} holds {frames:,} frames, over the limit of {MAX_FRAMES:,} (half an hour "
+            "at 60 fps); split the recording into shorter trials"
+        )
+    if member.data_bytes > MAX_NPZ_BYTES:
+        raise KeypointLimitError(
+            f"{where}: its keypoints inflate to {member.data_bytes:,} bytes, over the limit "
+            f"of {MAX_NPZ_BYTES:,}; keep fewer people per frame or split the recording"
+        )
+
+
+def inspect_keypoints_npz(path: Path, *, scan_values: bool = False) -> NpzSummary:
     """Check an NPZ's arrays by their headers, without loading ``keypoints`` (an upload may
-    be gigabytes): the names, ``layout``, ``keypoints``' shape and dtype, and ``fps``."""
+    be gigabytes): the names, ``layout``, ``keypoints``' shape and dtype, ``fps``, each header
+    against its stored size, and the limits (:data:`MAX_FRAMES`, :data:`MAX_NPZ_BYTES`).
+    ``scan_values`` also reads the keypoints in bounded chunks, refusing a file where none is
+    present or coordinates are absurd. KeypointLimitError for a file over a limit."""
     path = Path(path)
+    where = path.name
     try:
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())
             missing = [k for k in ("keypoints", "layout") if f"{k}.npy" not in names]
             if missing:
                 raise KeypointFileError(
-                    f"{path.name} lacks {', '.join(missing)}; it needs keypoints (T, K, 3) and "
+                    f"{where} lacks {', '.join(missing)}; it needs keypoints (T, K, 3) and "
                     "layout (str)"
                 )
-            with zf.open("layout.npy") as fh:
-                layout = get_layout(str(np.load(fh, allow_pickle=False)))
-            with zf.open("keypoints.npy") as fh:
-                version = np.lib.format.read_magic(fh)
-                reader = _NPY_HEADERS.get(version)
-                if reader is None:
-                    raise KeypointFileError(f"{path.name}: keypoints.npy format {version}")
-                shape, _, dtype = reader(fh)
-            fps = None
-            if "fps.npy" in names:
-                with zf.open("fps.npy") as fh:
-                    fps = float(np.load(fh, allow_pickle=False))
-    except (zipfile.BadZipFile, ValueError, TypeError, OSError, EOFError) as exc:
-        raise KeypointFileError(f"cannot read {path.name} as .npz: {exc}") from exc
-    k = layout.n_keypoints
-    if len(shape) not in (3, 4) or tuple(shape[-2:]) != (k, 3) or dtype.kind not in "fiu":
+            layout = get_layout(str(_scalar(zf, "layout.npy", where)))
+            member = npy_member(zf, "keypoints.npy", where)
+            shape, dtype = member.shape, member.dtype
+            k = layout.n_keypoints
+            if len(shape) not in (3, 4) or shape[-2:] != (k, 3) or dtype.kind not in "fiu":
+                raise KeypointFileError(
+                    f"{where}: keypoints are {dtype} {shape}; {layout.name} needs numbers "
+                    f"(T, {k}, 3) or (T, P, {k}, 3)"
+                )
+            _check_limits(member, where)
+            fps = float(_scalar(zf, "fps.npy", where)) if "fps.npy" in names else None
+            if fps is not None and not 1.0 <= fps <= 1000.0:
+                raise KeypointFileError(f"{where}: fps {fps:g} is outside 1-1000")
+            scan = scan_triples(triples(zf, member, where)) if scan_values else None
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, ValueError, TypeError,
+            OSError, EOFError, NotImplementedError, RuntimeError) as exc:  # fmt: skip
+        raise KeypointFileError(f"cannot read {where} as .npz: {exc}") from exc
+    if scan is None:
+        return NpzSummary(layout, shape[0], fps)
+    if scan.present == 0:
         raise KeypointFileError(
-            f"{path.name}: keypoints are {dtype} {tuple(shape)}; {layout.name} needs numbers "
-            f"(T, {k}, 3) or (T, P, {k}, 3)"
+            f"{where}: no keypoint is present in any of its {shape[0]} frames (every one is "
+            "NaN or has confidence 0); export the detections again, or check that the subject "
+            "is in this camera's view"
         )
-    if fps is not None and not 1.0 <= fps <= 1000.0:
-        raise KeypointFileError(f"{path.name}: fps {fps:g} is outside 1-1000")
-    return NpzSummary(layout, int(shape[0]), fps)
+    _refuse_absurd(scan.max_abs_px, where)
+    return NpzSummary(layout, shape[0], fps, scan.present)
+
+
+def require_detections(result: PoseResult, camera: str, what: str) -> PoseResult:
+    """``result`` if any frame holds a keypoint; else a KeypointFileError naming ``camera``
+    and ``what`` was read (its video, its keypoint file), so the run stops at the pose step
+    with the cause, not in sync with an empty array."""
+    kp = result.keypoints
+    present = (kp[..., 2] > 0) & np.isfinite(kp[..., :2]).all(axis=-1)
+    if not present.any():
+        raise KeypointFileError(
+            f"camera {camera}: no person is found in any of the {kp.shape[0]} frames of "
+            f"{what}; check that the recording is not black or empty and that the subject is "
+            "in this camera's view (or upload keypoints that hold detections)"
+        )
+    return result
 
 
 def write_keypoints_npz(path: Path, result: PoseResult) -> None:

@@ -18,7 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from pipeline.errors import KeypointFileError
-from pipeline.pose.keypoint_files import frame_order, openpose_frames, parse_openpose_frame
+from pipeline.pose.keypoint_files import (
+    MAX_FRAMES,
+    KeypointLimitError,
+    frame_order,
+    openpose_frames,
+    parse_openpose_frame,
+)
 from pipeline.pose.layouts import Layout
 from pipeline.pose.result import PoseResult
 from pipeline.pose.tracking import TrackingConfig
@@ -26,8 +32,8 @@ from pipeline.pose.tracking import TrackingConfig
 
 @dataclass(frozen=True)
 class ZipLimits:
-    #: One JSON per frame: 100k frames is half an hour at 60 fps.
-    max_members: int = 100_000
+    #: One JSON per frame, capped as an NPZ's frames are.
+    max_members: int = MAX_FRAMES
     #: A frame of a few people in COCO-WholeBody is tens of kB.
     max_member_bytes: int = 8 * 1024 * 1024
     max_total_bytes: int = 1024 * 1024 * 1024
@@ -48,7 +54,7 @@ def _json_members(zf: zipfile.ZipFile, where: str, limits: ZipLimits) -> list[zi
     """The archive's JSON frames in frame order, once its names and sizes pass the checks."""
     infos = zf.infolist()
     if len(infos) > limits.max_members:
-        raise KeypointFileError(
+        raise KeypointLimitError(
             f"{where} holds {len(infos)} files, over the limit of {limits.max_members}"
         )
     bad = next((i.filename for i in infos if _unsafe(i.filename)), None)
@@ -74,7 +80,7 @@ def _json_members(zf: zipfile.ZipFile, where: str, limits: ZipLimits) -> list[zi
     declared = sum(i.file_size for i in members)
     big = next((i for i in members if i.file_size > limits.max_member_bytes), None)
     if big is not None or declared > limits.max_total_bytes:
-        raise KeypointFileError(
+        raise KeypointLimitError(
             f"{where} inflates past its limits ({limits.max_member_bytes} bytes a file, "
             f"{limits.max_total_bytes} in all)"
         )

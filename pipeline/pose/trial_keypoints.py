@@ -12,13 +12,14 @@ from typing import Any
 import numpy as np
 
 from pipeline.config import RunConfig
-from pipeline.errors import PipelineError
+from pipeline.errors import KeypointFileError, PipelineError
 from pipeline.io.atomic import atomic_path
 from pipeline.outputs import trial_dir
 from pipeline.pose.keypoint_files import (
     inspect_keypoints_npz,
     read_keypoints_npz,
     read_openpose_json,
+    require_detections,
     write_keypoints_npz,
 )
 from pipeline.pose.keypoint_zip import read_openpose_zip
@@ -58,13 +59,10 @@ def step_pose(
             notes.append(size_note)
         result = _estimator(config).estimate(read_frames(source))
         result = PoseResult(result.keypoints, result.layout, result.source, info.fps, result.boxes)
-    elif source.is_dir():
-        result = read_openpose_json(source, trial.layout, trial.fps)
-    elif source.suffix.lower() == ".zip":
-        result = read_openpose_zip(source, trial.layout, trial.fps)
     else:
-        result = with_trial_fps(read_keypoints_npz(source), trial, camera)
-        _keep_people(source, trial_dir(out, trial) / "pose" / f"{camera}_people.npy")
+        result = _read_keypoint_source(source, trial, camera, out)
+    kind = "video" if trial.source_kind == "videos" else "keypoints"
+    require_detections(result, camera, f"trial {trial.name}'s {kind} {source.name}")
     path = trial_dir(out, trial) / "pose" / f"{camera}.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
     write_keypoints_npz(path, result)
@@ -76,6 +74,21 @@ def step_pose(
         "layout": result.layout.name,
         "warnings": notes,
     }
+
+
+def _read_keypoint_source(source: Path, trial: TrialSpec, camera: str, out: Path) -> PoseResult:
+    """A camera's keypoint file made elsewhere; its errors name the camera (in the service
+    the file's own name is a storage key)."""
+    try:
+        if source.is_dir():
+            return read_openpose_json(source, trial.layout, trial.fps)
+        if source.suffix.lower() == ".zip":
+            return read_openpose_zip(source, trial.layout, trial.fps)
+        result = with_trial_fps(read_keypoints_npz(source), trial, camera)
+    except KeypointFileError as exc:
+        raise KeypointFileError(f"camera {camera}, trial {trial.name}: {exc}") from exc
+    _keep_people(source, trial_dir(out, trial) / "pose" / f"{camera}_people.npy")
+    return result
 
 
 def pose_layout(out: Path, trial: TrialSpec, cameras: Sequence[str]) -> str | None:

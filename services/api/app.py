@@ -8,11 +8,15 @@ Run it with e.g. `uvicorn --factory services.api.app:create_app`.
 
 from __future__ import annotations
 
+import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import APIRouter, FastAPI, Request
+from fastapi.routing import APIRoute
+from starlette.routing import compile_path
+from starlette.types import ASGIApp
 
 from services.api.auth_limit import FailedAuthLimiter
 from services.api.db_gate import DbGate, set_thread_limit
@@ -57,6 +61,15 @@ def health(request: Request) -> Health:
     return health_report(request, pipeline_version())
 
 
+class MarkerflowApp(FastAPI):
+    """FastAPI with the security headers outside Starlette's ServerErrorMiddleware (which
+    sits outside every `add_middleware` one), so an unhandled exception's 500 carries them
+    and `Cache-Control: no-store` like any other response."""
+
+    def build_middleware_stack(self) -> ASGIApp:
+        return SecurityHeaders(super().build_middleware_stack(), api_prefix=API_PREFIX)
+
+
 def api_router() -> APIRouter:
     router = APIRouter(prefix=API_PREFIX, responses=ERROR_RESPONSES)
     router.add_api_route("/health", health, methods=["GET"], tags=["health"])
@@ -76,6 +89,16 @@ def warm_up(app: FastAPI) -> None:
     for part in (app.state.dispatcher, app.state.health_probe):
         if isinstance(part, Warmable):
             part.warm()
+
+
+def _upload_routes() -> list[tuple[str, re.Pattern[str]]]:
+    """The routes that stream their own (multipart) body under the upload size limit."""
+    return [
+        (method, compile_path(API_PREFIX + route.path)[0])
+        for route in uploads.router.routes
+        if isinstance(route, APIRoute) and route.endpoint is uploads.put_upload
+        for method in route.methods
+    ]
 
 
 def create_app(
@@ -103,7 +126,7 @@ def create_app(
             warm_up(app)
         yield
 
-    app = FastAPI(
+    app = MarkerflowApp(
         title="markerflow",
         summary="Markerless motion capture: videos in, OpenSim kinematics out",
         version=pipeline_version(),
@@ -132,13 +155,14 @@ def create_app(
     mount_dashboard(app, static_dir)
     # Innermost: the polled GETs it answers still pass the input policy and get the headers.
     install_polled_reads(app, API_PREFIX)
-    # Added last, so outermost: the policy sees every request first, and every response,
-    # the policy's own refusals included, gets the security headers.
+    # Added last, so outermost of the app's own: the policy sees every request first. The
+    # security headers wrap even the server-error middleware (MarkerflowApp), so every
+    # response, the policy's refusals and a 500 included, gets them.
     app.add_middleware(
         InputPolicy,
         max_json_bytes=settings.max_json_bytes,
         max_json_depth=settings.max_json_depth,
+        streamed=_upload_routes(),
     )
-    app.add_middleware(SecurityHeaders, api_prefix=API_PREFIX)
 
     return app

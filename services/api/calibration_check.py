@@ -9,7 +9,8 @@ from typing import Any
 from pydantic import BaseModel
 
 from pipeline.camera import cameras_from_dict
-from pipeline.errors import CalibrationError
+from pipeline.errors import CalibrationError, TriangulationError
+from pipeline.triangulation import check_camera_spacing
 
 MAX_CAMERA_NAME = 64  # uploads.camera is VARCHAR(64)
 
@@ -26,8 +27,8 @@ def _has_nul(value: Any) -> bool:
 
 
 def validate_calibration(body: BaseModel | dict[str, Any]) -> dict[str, Any]:
-    """The document as stored, if `cameras_from_dict` accepts it; CalibrationError (422)
-    naming the camera and field otherwise."""
+    """The document as stored, if `cameras_from_dict` accepts it and no two cameras stand at
+    the same place; CalibrationError (422) naming the camera(s) and field otherwise."""
     doc = body.model_dump(mode="json") if isinstance(body, BaseModel) else body
     cameras = cameras_from_dict(doc, "calibration")
     for camera in cameras:
@@ -38,6 +39,10 @@ def validate_calibration(body: BaseModel | dict[str, Any]) -> dict[str, Any]:
             )
     if _has_nul(doc):
         raise CalibrationError("calibration: a string contains a NUL character")
+    try:
+        check_camera_spacing(cameras, "calibration")
+    except TriangulationError as exc:
+        raise CalibrationError(str(exc)) from None
     return doc
 
 

@@ -127,6 +127,15 @@ def _unauthorized(message: str) -> ApiError:
     )
 
 
+def _too_many(wait_s: int) -> ApiError:
+    return ApiError(
+        status.HTTP_429_TOO_MANY_REQUESTS,
+        "authorization",
+        f"too many failed authentications from this address; retry in {wait_s} s",
+        headers={"Retry-After": str(wait_s)},
+    )
+
+
 def _touch(db: Session, token_id: int, now: datetime) -> None:
     accounts.touch_token_id(db, token_id, now)
     db.commit()
@@ -137,15 +146,6 @@ async def get_current_user(
     db: SessionDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> User:
-    limiter: FailedAuthLimiter = request.app.state.auth_limiter
-    client = request.client.host if request.client else "unknown"
-    if (wait_s := limiter.retry_after_s(client)) is not None:
-        raise ApiError(
-            status.HTTP_429_TOO_MANY_REQUESTS,
-            "authorization",
-            f"too many failed authentications from this address; retry in {wait_s} s",
-            headers={"Retry-After": str(wait_s)},
-        )
     if credentials is None:
         raise _unauthorized("missing bearer token (send `Authorization: Bearer <token>`)")
     plaintext = credentials.credentials
@@ -159,9 +159,20 @@ async def get_current_user(
         else:  # revoked since it was cached: the full lookup below refuses it
             cache.forget(digest)
     if user is None:
+        # A live token is refused only if its own prefix kept failing from this address (a
+        # cached one never is); others' failures only turn their 401s into 429s. See
+        # services.api.auth_limit.
+        limiter: FailedAuthLimiter = request.app.state.auth_limiter
+        client = request.client.host if request.client else "unknown"
+        prefix = plaintext[: accounts.DISPLAY_PREFIX_LEN]
+        if (wait_s := limiter.retry_after_s(client, prefix)) is not None:
+            raise _too_many(wait_s)
         token = await db_call(request, accounts.find_live_token, db, plaintext)
         if token is None:
-            limiter.failed(client)
+            wait_s = limiter.retry_after_s(client)
+            limiter.failed(client, prefix)
+            if wait_s is not None:
+                raise _too_many(wait_s)
             raise _unauthorized("invalid or revoked token")
         cached, user = cache.put(digest, token), token.user
     # Which token asked: signed video links are bound to it (services.api.routes.media).

@@ -30,6 +30,7 @@ LAYOUT: dict[ArtifactKind, str] = {
     ArtifactKind.SCALED_OSIM: "OpenSimData/Model/{t}_scaled.osim",
     ArtifactKind.KINEMATICS_MOT: "OpenSimData/Kinematics/{t}.mot",
     ArtifactKind.REPORT_JSON: "Reports/{t}_report.json",
+    ArtifactKind.UNCERTAINTY_JSON: "Reports/{t}_uncertainty.json",
 }
 CALIBRATION_PATH = "CalibrationData/calibration.json"
 MANIFEST_PATH = "manifest.json"

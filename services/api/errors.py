@@ -1,9 +1,11 @@
-"""One error shape for every 4xx: `{"detail": {"field": ..., "message": ...}}`.
+"""One error shape for every 4xx and 5xx: `{"detail": {"field": ..., "message": ...}}`.
 
 Request validation keeps FastAPI's standard shape (`{"detail": [{"loc", "msg", ...}]}`),
 whose `loc` names the field, with the `input` echoed back cut short (`input_policy.echo`).
-The data layer's typed errors are mapped here, centrally. Messages are bounded too, and a
-405 lists every method its path allows.
+The data layer's typed errors are mapped here, centrally. Messages are bounded too, and
+what they quote of the request (a name, an email, a camera) is cut to
+`input_policy.ECHO_CHARS` characters, as the README promises. A 405 lists every method its
+path allows; an unhandled exception is logged and answers a plain 500.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from pipeline.errors import CalibrationError
-from services.api.input_policy import echo
+from services.api.input_policy import ECHO_CHARS, echo, echo_field
 from services.db.errors import (
     ConflictError,
     FieldValidationError,
@@ -34,6 +36,13 @@ log = logging.getLogger(__name__)
 
 #: Longest error message sent back (a message may quote the request).
 MAX_MESSAGE_CHARS = 500
+#: A quoted string, or a run of text with no space, longer than an echo: in a message these
+#: are what it repeats of the request (the app's own words and field paths are shorter).
+_LONG_ECHO = re.compile(
+    f"'[^'\\n]{{{ECHO_CHARS + 1},}}'|\"[^\"\\n]{{{ECHO_CHARS + 1},}}\"|\\S{{{ECHO_CHARS + 1},}}"
+)
+
+_FIELD_PATH = re.compile(r"[a-z_][a-z0-9_]*(\.[a-z0-9_]+)+[.,;:)]?")
 
 
 class ApiError(HTTPException):
@@ -54,6 +63,20 @@ class ApiError(HTTPException):
 
 def not_found(entity: str, entity_id: int | str) -> ApiError:
     return ApiError(status.HTTP_404_NOT_FOUND, f"{entity}_id", f"{entity} {entity_id} not found")
+
+
+def _cut_echo(match: re.Match[str]) -> str:
+    text = match.group()
+    if len(text) <= 100 and _FIELD_PATH.fullmatch(text):
+        return text  # a settings path the app names, e.g. triangulation.views.left_right.x
+    if text[0] in "'\"" and text[-1] == text[0] and len(text) > 2:
+        return text[0] + echo(text[1:-1]) + text[0]
+    return echo(text)
+
+
+def cut_echoes(message: str) -> str:
+    """`message` with every long quoted string and every long unbroken run cut to an echo."""
+    return _LONG_ECHO.sub(_cut_echo, message)
 
 
 def _bounded(message: str) -> str:
@@ -102,15 +125,21 @@ async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResp
 
 def _body_with(status_code: int, detail: dict[str, Any], headers: dict[str, str]) -> JSONResponse:
     field = detail.get("field")
-    bounded = {"field": field and _bounded(str(field)), "message": _bounded(str(detail["message"]))}
+    message = _bounded(cut_echoes(str(detail["message"])))
+    bounded = {"field": field and _bounded(echo_field(str(field))), "message": message}
     return JSONResponse({"detail": bounded}, status_code=status_code, headers=headers)
 
 
 def _echo_input(value: Any) -> Any:
     if isinstance(value, str):
         return echo(value)
-    if isinstance(value, bool | int) or value is None:
+    if isinstance(value, bool) or value is None:
         return value
+    if isinstance(value, int):
+        # str() of an int of 4,300+ digits raises; the policy refuses those, bound it anyway.
+        if abs(value) < 10**ECHO_CHARS:
+            return value
+        return f"<an integer of about {int(value.bit_length() * 0.30103) + 1} digits>"
     if isinstance(value, float):
         return value if value == value and abs(value) != float("inf") else str(value)
     return f"<{type(value).__name__}>"  # objects and lists are not repeated back
@@ -186,6 +215,16 @@ async def _os_error(request: Request, exc: OSError) -> JSONResponse:
     return _body(status.HTTP_503_SERVICE_UNAVAILABLE, None, "storage I/O error; retry later")
 
 
+async def _internal(request: Request, exc: Exception) -> JSONResponse:
+    # Starlette's ServerErrorMiddleware calls this, then re-raises: the server logs the
+    # traceback. The client hears nothing of the exception.
+    return _body(
+        status.HTTP_500_INTERNAL_SERVER_ERROR,
+        None,
+        "internal server error; retry, or report it with the time of the request",
+    )
+
+
 def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(StarletteHTTPException, _http_error)
     app.add_exception_handler(RequestValidationError, _validation)
@@ -199,3 +238,4 @@ def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(IntegrityError, _integrity)
     app.add_exception_handler(SQLDataError, _sql_data)
     app.add_exception_handler(OSError, _os_error)
+    app.add_exception_handler(Exception, _internal)

@@ -1,29 +1,46 @@
-"""The input policy, applied once at the edge to every request before a route sees it.
+"""The input policy, applied once at the edge to every request before a route sees it, and
+before authentication (FastAPI reads a route's body before it solves its dependencies).
 
-- A JSON body is at most `max_json_bytes` (413) and `max_json_depth` levels deep (413), is
-  valid UTF-8, and holds no lone UTF-16 surrogate (`"\\ud800"`), no NUL and no non-finite
-  number (`NaN`, `Infinity`, `1e400`) in any key or value (422 naming the field, e.g.
-  `calibration.cameras.0.name`). Such values could be stored but never encoded back, or be
-  refused by PostgreSQL after the row was half-written.
+- Every body is at most `max_json_bytes` (413), counted as it arrives and never read whole
+  first: a declared `Content-Length` above the limit is refused unread. The one exception is
+  the upload route (`streamed`), which streams its multipart body to the store under its own
+  upload size limit and part-count limit (services.api.multipart).
+- A body FastAPI would parse as JSON (its own Content-Type rule, `is_json_type`, plus any
+  type naming "json") is also at most `max_json_depth` levels deep (413), is UTF-8 by
+  detection, whatever the header says (a UTF-16 or UTF-32 body is refused, with or without
+  a BOM), and holds no lone UTF-16 surrogate (`"\\ud800"`), no NUL, no non-finite number
+  (`NaN`, `Infinity`, `1e400`) and no integer of more than `MAX_INT_DIGITS` digits in any key
+  or value (422 naming the field, e.g. `calibration.cameras.0.name`). Such values could be
+  stored but never encoded back, be refused by PostgreSQL after the row was half-written, or
+  (an integer of 4,300 digits) be refused by Python's own parser.
 - The path and the query string hold no NUL and decode as UTF-8 (422 naming the parameter).
 
-The body is read here (it is small, being bounded) and handed on unchanged, so the routes'
-own parsing and validation still apply. Multipart uploads stream past untouched: their limits
-are the upload size limit and services.api.multipart's part-count limit.
+A JSON body is read here (it is small, being bounded) and handed on unchanged, so the routes'
+own parsing and validation still apply. Errors repeat at most `ECHO_CHARS` characters of
+what they refuse.
 """
 
 from __future__ import annotations
 
+import email.message
 import json
 import math
+import re
+from collections.abc import Sequence
 from typing import Any
 from urllib.parse import unquote_to_bytes
 
+from fastapi import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-JSON_TYPES = ("application/json", "application/merge-patch+json")
 #: How much of a bad value an error message repeats.
 ECHO_CHARS = 40
+#: Longest integer literal in a JSON body: ids and counts need 19 digits at most, and Python
+#: refuses to parse one of over 4,300 (a ValueError, which was a 500).
+MAX_INT_DIGITS = 40
+#: (method, path pattern) of routes that stream their own body under their own limit.
+Streamed = Sequence[tuple[str, re.Pattern[str]]]
+UPLOAD_HINT = "send files to the upload route, PUT /trials/{id}/uploads/{camera}"
 
 
 class PolicyError(Exception):
@@ -34,6 +51,16 @@ class PolicyError(Exception):
         self.message = message
 
 
+class BodyTooLarge(HTTPException):
+    """Raised from `receive` while a route reads a body past the limit. An HTTPException, so
+    FastAPI's body reading re-raises it (anything else there becomes a 400) and the app's
+    handler answers 413 with the usual error body."""
+
+    def __init__(self, limit: int) -> None:
+        message = f"the request body is larger than the {limit}-byte limit; {UPLOAD_HINT}"
+        super().__init__(413, detail={"field": None, "message": message})
+
+
 class _NonFinite:
     """Stands in for NaN/Infinity while parsing, so the walk can name the field."""
 
@@ -41,10 +68,23 @@ class _NonFinite:
         self.text = text
 
 
+class _HugeInt:
+    """Stands in for an integer of too many digits (never converted), so the walk can name
+    the field."""
+
+    def __init__(self, digits: int) -> None:
+        self.digits = digits
+
+
 def echo(value: str) -> str:
     """`value` cut to a few characters, safe to put in an error message."""
     cut = value[:ECHO_CHARS] + ("..." if len(value) > ECHO_CHARS else "")
     return cut.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def echo_field(path: str) -> str:
+    """A dotted field path with each part cut as an echo: its keys may be the client's."""
+    return ".".join(echo(part) for part in path.split(".", 32)[:32])
 
 
 def bad_text(value: str) -> str | None:
@@ -82,19 +122,40 @@ def check_json(value: Any, max_depth: int) -> None:
                 raise PolicyError(422, _field(path), why)
         elif isinstance(node, _NonFinite) or (isinstance(node, float) and not math.isfinite(node)):
             raise PolicyError(422, _field(path), "must be a finite number")
+        elif isinstance(node, _HugeInt):
+            raise PolicyError(
+                422,
+                _field(path),
+                f"an integer of {node.digits} digits (at most {MAX_INT_DIGITS}); send one in range",
+            )
+
+
+def _parse_int(text: str) -> int | _HugeInt:
+    digits = len(text.lstrip("-"))
+    return _HugeInt(digits) if digits > MAX_INT_DIGITS else int(text)
 
 
 def parse_json(body: bytes, max_depth: int) -> Any:
+    """The body parsed as FastAPI will parse it (Starlette's `json.loads(bytes)`), or None
+    where that fails alike: FastAPI then answers with its own "JSON decode error" 422."""
+    # json.loads(bytes) picks UTF-16/32 from NUL bytes or a BOM: refuse them by the same test.
+    encoding = json.detect_encoding(body)
+    if encoding not in ("utf-8", "utf-8-sig"):
+        raise PolicyError(
+            422, None, f"the body looks like {encoding.upper()}; send it as UTF-8, without a BOM"
+        )
     try:
-        text = body.decode("utf-8")
+        text = body.decode(encoding)  # utf-8-sig drops a UTF-8 BOM, as json.loads(bytes) does
     except UnicodeDecodeError as exc:
         raise PolicyError(422, None, f"the body is not valid UTF-8 (byte {exc.start})") from None
     try:
-        value = json.loads(text, parse_constant=_NonFinite)
+        value = json.loads(text, parse_constant=_NonFinite, parse_int=_parse_int)
     except RecursionError:
         raise PolicyError(413, None, f"nested deeper than {max_depth} levels") from None
     except json.JSONDecodeError:
-        return None  # the route answers with FastAPI's own "JSON decode error" 422
+        return None
+    except ValueError as exc:  # anything else the parser raises is the body's fault too
+        raise PolicyError(422, None, f"the body is not valid JSON: {echo(str(exc))}") from None
     check_json(value, max_depth)
     return value
 
@@ -119,12 +180,26 @@ def check_url(scope: Scope) -> None:
                 raise PolicyError(422, label, "is not valid UTF-8") from None
 
 
+def is_json_type(value: str) -> bool:
+    """Whether a body of this Content-Type is checked as JSON: whenever FastAPI would parse
+    it as JSON (fastapi.routing reads the type with email.message, whose str.strip drops
+    U+00A0 and U+0085 too), and whenever the type names "json" at all."""
+    message = email.message.Message()
+    message["content-type"] = value
+    if message.get_content_maintype() == "application":
+        subtype = message.get_content_subtype()
+        if subtype == "json" or subtype.endswith("+json"):
+            return True
+    return "json" in value.split(";", 1)[0].lower()
+
+
 def _is_json(scope: Scope) -> bool:
-    for name, value in scope.get("headers", ()):
-        if name == b"content-type":
-            mime = value.split(b";", 1)[0].strip().lower().decode("latin-1")
-            return mime in JSON_TYPES or mime.endswith("+json")
-    return False
+    # Every Content-Type header counts (Starlette reads the first, a proxy may read another).
+    return any(
+        is_json_type(value.decode("latin-1"))
+        for name, value in scope.get("headers", ())
+        if name == b"content-type"
+    )
 
 
 def _declared_length(scope: Scope) -> int | None:
@@ -140,10 +215,18 @@ def _declared_length(scope: Scope) -> int | None:
 class InputPolicy:
     """ASGI middleware enforcing the policy above on HTTP requests."""
 
-    def __init__(self, app: ASGIApp, *, max_json_bytes: int, max_json_depth: int) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        max_json_bytes: int,
+        max_json_depth: int,
+        streamed: Streamed = (),
+    ) -> None:
         self.app = app
         self.max_json_bytes = max_json_bytes
         self.max_json_depth = max_json_depth
+        self.streamed = tuple(streamed)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -151,18 +234,26 @@ class InputPolicy:
             return
         try:
             check_url(scope)
-            if _is_json(scope):
-                receive = await self._checked_body(scope, receive)
+            if not self._streams_itself(scope):
+                limit = self.max_json_bytes
+                declared = _declared_length(scope)
+                if declared is not None and declared > limit:
+                    raise PolicyError(413, None, _too_large(scope, limit))
+                if _is_json(scope):
+                    receive = await self._checked_body(scope, receive)
+                else:
+                    receive = _counted(receive, limit)
         except PolicyError as exc:
             await _refuse(exc, send)
             return
         await self.app(scope, receive, send)
 
+    def _streams_itself(self, scope: Scope) -> bool:
+        method, path = scope.get("method", ""), scope.get("path", "")
+        return any(method == m and pattern.fullmatch(path) for m, pattern in self.streamed)
+
     async def _checked_body(self, scope: Scope, receive: Receive) -> Receive:
         limit = self.max_json_bytes
-        declared = _declared_length(scope)
-        if declared is not None and declared > limit:
-            raise PolicyError(413, None, f"the JSON body is larger than the {limit}-byte limit")
         chunks: list[bytes] = []
         size = 0
         more = True
@@ -173,13 +264,35 @@ class InputPolicy:
             chunk = message.get("body", b"")
             size += len(chunk)
             if size > limit:
-                raise PolicyError(413, None, f"the JSON body is larger than the {limit}-byte limit")
+                raise PolicyError(413, None, _too_large(scope, limit))
             chunks.append(chunk)
             more = message.get("more_body", False)
         body = b"".join(chunks)
         if body:
             parse_json(body, self.max_json_depth)
         return _replay([{"type": "http.request", "body": body, "more_body": False}], receive)
+
+
+def _too_large(scope: Scope, limit: int) -> str:
+    kind = "JSON body" if _is_json(scope) else "request body"
+    return f"the {kind} is larger than the {limit}-byte limit; {UPLOAD_HINT}"
+
+
+def _counted(receive: Receive, limit: int) -> Receive:
+    """`receive`, refusing (BodyTooLarge) once more than `limit` body bytes have come: a body
+    is counted as the route reads it, never held here."""
+    size = 0
+
+    async def counted() -> Message:
+        nonlocal size
+        message = await receive()
+        if message["type"] == "http.request":
+            size += len(message.get("body", b""))
+            if size > limit:
+                raise BodyTooLarge(limit)
+        return message
+
+    return counted
 
 
 def _replay(messages: list[Message], then: Receive) -> Receive:
@@ -195,7 +308,8 @@ def _replay(messages: list[Message], then: Receive) -> Receive:
 
 
 async def _refuse(exc: PolicyError, send: Send) -> None:
-    body = json.dumps({"detail": {"field": exc.field, "message": exc.message}}).encode()
+    field = exc.field and echo_field(exc.field)
+    body = json.dumps({"detail": {"field": field, "message": exc.message}}).encode()
     await send(
         {
             "type": "http.response.start",

@@ -9,18 +9,20 @@ from pathlib import Path
 from typing import Literal
 
 from pipeline.errors import PipelineError
-from pipeline.pose.keypoint_files import inspect_keypoints_npz
+from pipeline.pose.keypoint_files import KeypointLimitError, inspect_keypoints_npz
 from pipeline.pose.keypoint_zip import inspect_openpose_zip
 
 KeypointFormat = Literal["npz", "zip"]
 
 
 class KeypointProbeError(ValueError):
-    """The file is not a keypoint upload the worker can read; `message` says what to fix."""
+    """The file is not a keypoint upload the worker can read; `message` says what to fix.
+    `too_large`: it is over a limit (frames, inflated size), not malformed (413, not 422)."""
 
-    def __init__(self, message: str) -> None:
+    def __init__(self, message: str, *, too_large: bool = False) -> None:
         super().__init__(message)
         self.message = message
+        self.too_large = too_large
 
 
 @dataclass(frozen=True)
@@ -49,14 +51,17 @@ def keypoint_format(path: Path) -> KeypointFormat:
 
 def probe_keypoints(path: Path) -> KeypointProbe:
     """Check the file as the pose step will read it, without loading it whole (an upload
-    may be gigabytes): an NPZ by its array headers, a zip by its members and first frames.
-    KeypointProbeError says what is wrong."""
+    may be gigabytes): an NPZ by its array headers (checked against its stored bytes and the
+    frame limit) and its values in bounded chunks (some keypoint present, none absurd), a zip
+    by its members and first frames. KeypointProbeError says what is wrong."""
     fmt = keypoint_format(path)
     try:
         if fmt == "npz":
-            summary = inspect_keypoints_npz(path)
+            summary = inspect_keypoints_npz(path, scan_values=True)
             return KeypointProbe(fmt, summary.fps, summary.n_frames)
         frames, _ = inspect_openpose_zip(path)
     except PipelineError as exc:
-        raise KeypointProbeError(str(exc).replace(path.name, "the upload")) from None
+        message = str(exc).replace(path.name, "the upload")
+        too_large = isinstance(exc, KeypointLimitError)
+        raise KeypointProbeError(message, too_large=too_large) from None
     return KeypointProbe(fmt, None, frames)

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import cv2
 
+from pipeline.pose.keypoint_files import MAX_FRAMES
+
 FPS_RANGE = (1.0, 1000.0)
 
 
@@ -53,6 +55,12 @@ def probe_video(path: Path) -> VideoProbe:
             raise VideoProbeError(f"frame rate {fps:g} fps is outside {low:g}-{high:g}")
         if not (math.isfinite(frame_count) and frame_count >= 1):
             raise VideoProbeError("the video reports no frames")
+        if frame_count > MAX_FRAMES:
+            # Its 2D keypoints could not be read back (the keypoint files' limit).
+            raise VideoProbeError(
+                f"the video has {int(frame_count):,} frames, over the limit of {MAX_FRAMES:,}; "
+                "split the recording into shorter trials"
+            )
         if not (width >= 1 and height >= 1):
             raise VideoProbeError("the video reports no resolution")
         ok, frame = capture.read()

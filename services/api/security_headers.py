@@ -1,5 +1,7 @@
-"""Security headers on every response, added by one ASGI middleware (outermost, so even the
-input policy's refusals and the server's 500 carry them).
+"""Security headers on every response, added by one ASGI middleware. It wraps the whole
+stack, Starlette's ServerErrorMiddleware included (`app.MarkerflowApp`; `add_middleware`
+would put it inside that one), so the input policy's refusals and an unhandled exception's
+500 carry them too.
 
 - `X-Content-Type-Options: nosniff`, `Referrer-Policy: no-referrer`, `X-Frame-Options: DENY`.
 - A `Content-Security-Policy`: API responses (JSON, files) may run nothing and be framed by

@@ -6,7 +6,7 @@ from datetime import datetime
 from typing import Any
 
 from sqlalchemy import bindparam, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, selectinload
 
 from services.db.base import utcnow
 from services.db.enums import TrialKind, TrialStatus, UploadKind, check_trial_transition
@@ -117,6 +117,7 @@ def list_trials(
         select(Trial)
         .join(CaptureSession, Trial.session_id == CaptureSession.id)
         .where(CaptureSession.owner_id == owner_id)
+        .options(selectinload(Trial.current_run))  # its trust, in one more query per page
     )
     if session_id is not None:
         stmt = stmt.where(Trial.session_id == session_id)

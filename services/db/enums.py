@@ -85,6 +85,7 @@ class StepName(enum.StrEnum):
     ENHANCEMENT = "enhancement"
     SCALING = "scaling"
     IK = "ik"
+    UNCERTAINTY = "uncertainty"
 
 
 class StepStatus(enum.StrEnum):
@@ -104,6 +105,8 @@ class ArtifactKind(enum.StrEnum):
     SCALED_OSIM = "scaled_osim"
     REPORT_JSON = "report_json"
     IK_ERRORS = "ik_errors"
+    VIEWS_2D = "views_2d"
+    UNCERTAINTY_JSON = "uncertainty_json"
 
 
 class Sex(enum.StrEnum):

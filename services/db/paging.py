@@ -48,12 +48,11 @@ def created_between(
     created_after: datetime | None,
     created_before: datetime | None,
 ) -> Select[Any]:
-    """Filter to `created_after <= column < created_before`; either bound may be None."""
+    """Filter to `created_after <= column < created_before`; either bound may be None. A range
+    that ends before it starts matches nothing (an empty page, as the spec allows it)."""
     for field, value in (("created_after", created_after), ("created_before", created_before)):
         if value is not None and value.utcoffset() is None:
             raise FieldValidationError(field, "must be timezone-aware, e.g. 2024-05-01T00:00Z")
-    if created_after is not None and created_before is not None and created_after > created_before:
-        raise FieldValidationError("created_after", "must not be later than created_before")
     if created_after is not None:
         stmt = stmt.where(column >= created_after)
     if created_before is not None:

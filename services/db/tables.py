@@ -125,6 +125,11 @@ class Trial(Base):
 
     __table_args__ = (Index("ix_trials_status_created_at", "status", "created_at"),)
 
+    @property
+    def trust(self) -> dict[str, Any] | None:
+        """The current run's trust summary (Run.trust), if it has one."""
+        return self.current_run.trust if self.current_run is not None else None
+
 
 class Upload(Base):
     """One camera's input for a trial. `filename` is the client's, kept only as metadata."""
@@ -184,6 +189,8 @@ class Run(Base):
     finished_at: Mapped[datetime | None]
     error_type: Mapped[str | None] = mapped_column(String(100))
     error_message: Mapped[str | None] = mapped_column(Text)
+    #: The uncertainty step's summary (pipeline.uncertainty.flags.trust_summary), once run.
+    trust: Mapped[dict[str, Any] | None]
 
     trial: Mapped[Trial] = relationship(foreign_keys=[trial_id])
     steps: Mapped[list[RunStep]] = relationship(

@@ -12,6 +12,9 @@ Environment (besides the `MARKERFLOW_*` of services.settings):
   limit plus 10 minutes. Keep it above every task's hard limit, or a slow task runs twice.
 - `MARKERFLOW_WORKER_STATIC_WAIT_S` / `MARKERFLOW_WORKER_STATIC_WAIT_TRIES`: a dynamic trial's
   IK whose static trial is still being processed checks again this often, this many times.
+- `MARKERFLOW_WORKER_INSTANCE_ID`: names this worker in Redis, where it records the tasks it
+  holds, so that whoever sees it die can redeliver them at once (services.worker.redis_transport;
+  `markerflow serve`'s supervisor sets it). Default: a new id per process.
 - `MARKERFLOW_WORKER_SQLITE_POLLING_INTERVAL_S`: how often an idle worker polls the SQLite
   broker when nothing wakes it (default 2, also the most Celery waits; senders and the
   worker's own acks wake it, see services.worker.wakeup).
@@ -28,10 +31,11 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from services.settings import Settings, get_settings
 from services.worker.queues import Queue, default_visibility_timeout_s, kombu_queues, task_routes
+from services.worker.redis_transport import WORKER_ID_OPTION
 
 SQLA_PREFIX = "sqla+"
 SAFE_SQLA_TRANSPORT = "services.worker.transport:Transport"
-SAFE_REDIS_TRANSPORT = "services.worker.transport:RedisTransport"
+SAFE_REDIS_TRANSPORT = "services.worker.redis_transport:RedisTransport"
 SEND_ONLY_REDIS_BACKEND = "services.worker.results:SendOnlyRedisBackend"
 SQLITE_WAL = "services.worker.transport:sqlite_wal"
 SQLITE_BUSY_TIMEOUT_S = 30
@@ -51,6 +55,7 @@ class WorkerSettings(BaseSettings):
     #: instead). Celery's worker loop asks at least every 2 s, whatever this says. Polling
     #: alone at 0.5 s cost about 1 s of queue overhead per trial (5 steps, each picked up late).
     sqlite_polling_interval_s: PositiveFloat = 2.0
+    instance_id: str | None = None
 
     @property
     def visibility_timeout(self) -> int:
@@ -64,8 +69,8 @@ def get_worker_settings() -> WorkerSettings:
 
 def broker_settings(settings: Settings) -> tuple[str, str | None]:
     """(broker URL, transport) for Celery: kombu's transports with the fixes of
-    services.worker.transport (the SQLite broker redelivers what a dead worker had taken; the
-    Redis one survives a lost connection)."""
+    services.worker.transport (the SQLite broker redelivers what a dead worker had taken) and
+    services.worker.redis_transport (who holds what, and a lost connection survived)."""
     url = settings.broker_url
     if url.startswith(SQLA_PREFIX):
         return url[len(SQLA_PREFIX) :], SAFE_SQLA_TRANSPORT
@@ -82,6 +87,8 @@ def celery_config(settings: Settings, worker: WorkerSettings) -> dict[str, Any]:
         # Sweep for messages of dead workers every few seconds (kombu's default: ~100 s).
         transport_options["unacked_restore_interval"] = max(1, min(10, visibility // 4))
         transport_options["unacked_restore_throttle"] = 1
+        if worker.instance_id:
+            transport_options[WORKER_ID_OPTION] = worker.instance_id
     if broker_url.startswith("sqlite"):
         transport_options["connect_args"] = {"timeout": SQLITE_BUSY_TIMEOUT_S}
         transport_options["polling_interval"] = worker.sqlite_polling_interval_s

@@ -16,14 +16,25 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 from pathlib import Path
 from typing import IO
+
+from redis.exceptions import RedisError
 
 from pipeline.parallel import pid_alive
 from services.processes import die_with_parent
 from services.settings import Settings
-from services.worker.app import SAFE_SQLA_TRANSPORT, THREAD_ENV, broker_settings
+from services.worker.app import (
+    SAFE_REDIS_TRANSPORT,
+    SAFE_SQLA_TRANSPORT,
+    THREAD_ENV,
+    broker_settings,
+    celery_config,
+    get_worker_settings,
+)
 from services.worker.queues import Queue
+from services.worker.redis_transport import restore_owned
 from services.worker.transport import restore_all
 
 log = logging.getLogger(__name__)
@@ -37,7 +48,12 @@ class EmbeddedError(RuntimeError):
 
 
 def worker_command(
-    *, concurrency: int = 1, pool: str = "prefork", loglevel: str = "INFO", pidfile: Path | None
+    *,
+    concurrency: int = 1,
+    pool: str = "prefork",
+    loglevel: str = "INFO",
+    pidfile: Path | None,
+    instance_id: str = "",
 ) -> list[str]:
     cmd = [
         sys.executable,
@@ -55,7 +71,7 @@ def worker_command(
         "--loglevel",
         loglevel,
         "--hostname",
-        "markerflow@%h",
+        f"markerflow-{instance_id}@%h" if instance_id else "markerflow@%h",
         "--without-gossip",
         "--without-mingle",
     ]
@@ -97,6 +113,9 @@ class WorkerProcess:
         self.env = env
         self.pool = pool
         self.pidfile = settings.data_dir / "worker.pid"
+        #: The id of the last worker started on this data dir (see services.worker.app).
+        self.idfile = settings.data_dir / "worker.id"
+        self.instance_id: str | None = None
         self.proc: subprocess.Popen[bytes] | None = None
         self._log: IO[bytes] | None = None
 
@@ -118,14 +137,25 @@ class WorkerProcess:
             pass
         self.pidfile.unlink(missing_ok=True)
 
+    def last_instance_id(self) -> str | None:
+        """The id of the worker started last on this data dir, by this or an earlier serve."""
+        try:
+            return self.idfile.read_text().strip() or None
+        except FileNotFoundError:
+            return None
+
     def start(self) -> WorkerProcess:
         self.check_not_running()
         out: IO[bytes] | None = None
         if self.log_path is not None:
             self._log = out = open(self.log_path, "ab")  # noqa: SIM115 (closed in stop)
+        # A new id per start: what a dead worker held is told apart from its successor's.
+        self.instance_id = uuid.uuid4().hex[:12]
+        self.idfile.write_text(self.instance_id + "\n")
+        env = {**(self.env or {}), "MARKERFLOW_WORKER_INSTANCE_ID": self.instance_id}
         self.proc = subprocess.Popen(
-            worker_command(pool=self.pool, pidfile=self.pidfile),
-            env=worker_env(self.settings, self.env),
+            worker_command(pool=self.pool, pidfile=self.pidfile, instance_id=self.instance_id),
+            env=worker_env(self.settings, env),
             stdout=out,
             stderr=subprocess.STDOUT if out is not None else None,
             start_new_session=True,
@@ -199,13 +229,30 @@ class WorkerProcess:
         return True
 
 
-def recover_broker(settings: Settings) -> int:
-    """Redeliver now what the embedded broker's last worker took and never acked (it died with
-    `serve`); returns how many. Only for the SQLite broker, which only our worker reads."""
+def recover_broker(settings: Settings, dead_worker_id: str | None) -> int:
+    """Redeliver now what a dead worker took and never acked; returns how many.
+
+    The embedded SQLite broker, which only our one worker reads: every taken message.
+    Redis, which other workers may share: only those of `dead_worker_id` (none if None); if
+    Redis cannot be reached, they come back after the visibility timeout instead.
+    """
     url, transport = broker_settings(settings)
-    if transport != SAFE_SQLA_TRANSPORT:
-        return 0  # Redis redelivers after its visibility timeout; other workers may share it
-    count = restore_all(url)
+    if transport == SAFE_SQLA_TRANSPORT:
+        count = restore_all(url)
+    elif transport == SAFE_REDIS_TRANSPORT and dead_worker_id:
+        options = celery_config(settings, get_worker_settings())["broker_transport_options"]
+        try:
+            count = restore_owned(url, options, dead_worker_id)
+        except (OSError, RedisError) as exc:
+            log.error(
+                "could not redeliver the tasks of worker %s now (%s); Redis redelivers them "
+                "after the visibility timeout",
+                dead_worker_id,
+                exc,
+            )
+            return 0
+    else:
+        return 0
     if count:
-        log.warning("redelivering %d task(s) interrupted when markerflow last stopped", count)
+        log.warning("redelivering %d task(s) taken by a worker that is gone", count)
     return count

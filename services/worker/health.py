@@ -1,7 +1,9 @@
 """The queue's side of `GET /health` (a services.queue_contract.HealthProbe): the worker's
 and the broker's liveness and the oldest waiting task's age.
 
-- Worker: from the supervisor when `markerflow serve` runs it; otherwise not watched.
+- Worker: from the supervisor when `markerflow serve` runs it; otherwise not watched. With
+  Redis, also down while any worker that stopped beating still holds tasks (their runs wait
+  for a redelivery; services.worker.redis_transport).
 - Broker: the embedded SQLite broker is read directly (a waiting task is a visible row;
   its age is that of its `timestamp`); Redis is pinged, and the depth is the queues' length
   (Redis keeps no enqueue time, so the age is unknown there).
@@ -19,6 +21,7 @@ from services.queue_contract import ComponentHealth, QueueHealth
 from services.settings import Settings
 from services.worker.app import broker_settings
 from services.worker.queues import Queue
+from services.worker.redis_transport import orphaned
 from services.worker.supervisor import WorkerSupervisor
 
 log = logging.getLogger(__name__)
@@ -44,13 +47,35 @@ class QueueProbe:
             )
 
     def worker(self) -> ComponentHealth:
+        lost = self._lost_tasks()
         if self.supervisor is None:
+            if lost:
+                return ComponentHealth(alive=False, detail=lost)
             return ComponentHealth(alive=None, detail="not watched from this process")
         state = self.supervisor.state()
         detail = f"pid {state.pid}, {state.restarts} restart(s)"
         if state.last_exit:
             detail += f"; last {state.last_exit}"
-        return ComponentHealth(alive=state.alive, detail=detail)
+        if lost:
+            detail += f"; {lost}"
+        return ComponentHealth(alive=state.alive and not lost, detail=detail)
+
+    def _lost_tasks(self) -> str | None:
+        """What workers that are gone still hold on Redis, in words; None if nothing."""
+        if self._redis is None:
+            return None
+        try:
+            gone = orphaned(self._redis)
+        except Exception as exc:  # noqa: BLE001 (redis's errors; broker() reports them)
+            log.warning("could not read the tasks held on Redis: %s", exc)
+            return None
+        if not gone:
+            return None
+        return (
+            f"{sum(gone.values())} task(s) held by {len(gone)} worker(s) that stopped "
+            "answering; they run again when the worker's supervisor restarts it, or after "
+            "the visibility timeout"
+        )
 
     def broker(self) -> ComponentHealth:
         try:

@@ -244,6 +244,12 @@ def record_enhancer(db: DbSession, run_id: int, name: str, version: str) -> None
     db.flush()
 
 
+def record_trust(db: DbSession, run_id: int, trust: dict[str, Any] | None) -> None:
+    """The uncertainty step's summary, served with the run (RunPublic.trust)."""
+    require_run(db, run_id).trust = trust
+    db.flush()
+
+
 def finish_run_done(db: DbSession, run_id: int, applicable: tuple[StepName, ...]) -> None:
     """The run and (if current) its trial done. A step that does not apply to the trial's kind
     (IK of a static trial, scaling of a dynamic one) is marked done in 0 s."""

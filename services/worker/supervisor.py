@@ -1,7 +1,9 @@
 """Keeps `markerflow serve`'s worker alive: when the `celery worker` process dies (kill -9,
 out of memory, a crash), the supervisor logs why, makes what it had taken visible again
 (so its runs resume at once, not after the visibility timeout), and starts a new one, with
-exponential backoff between restarts that comes back down once a worker stays up.
+exponential backoff between restarts that comes back down once a worker stays up. With the
+embedded broker, that is every taken task; with Redis, which other workers may share, the
+tasks recorded as the dead worker's (services.worker.redis_transport).
 """
 
 from __future__ import annotations
@@ -66,7 +68,8 @@ class WorkerSupervisor:
 
     def start(self) -> WorkerSupervisor:
         self.worker.check_not_running()
-        recover_broker(self.settings)
+        # The last worker on this data dir is dead (a serve killed with -9 took it along).
+        recover_broker(self.settings, self.worker.last_instance_id())
         self._thread = threading.Thread(target=self._run, name="worker-supervisor", daemon=True)
         self._thread.start()
         return self
@@ -90,12 +93,13 @@ class WorkerSupervisor:
                 self.last_exit = describe_exit(proc.returncode)
             if time.monotonic() - self._started_at >= STABLE_S:
                 backoff = self.min_backoff_s
+            # Now, not after the backoff: on a shared Redis another worker may take them.
+            count = recover_broker(self.settings, self.worker.instance_id)
             log.error(
                 "the worker (pid %s) %s; restarting it in %.0f s", proc.pid, self.last_exit, backoff
             )
             if self._stop.wait(backoff):
                 return
-            count = recover_broker(self.settings)
             self._spawn()
             self.restarts += 1
             log.warning(

@@ -32,6 +32,7 @@ from sqlalchemy.exc import OperationalError, SQLAlchemyError
 from pipeline import process
 from pipeline.errors import PipelineError
 from pipeline.steps import Step, StepInputs, by_name
+from pipeline.uncertainty.flags import trust_summary
 from services.db.engine import dispose_engines, session_scope
 from services.db.enums import ArtifactKind, StepName
 from services.path_redaction import redact_paths, redact_tree
@@ -260,6 +261,8 @@ def run_step(
             records.finish_steps(db, run_id, steps, seconds)
             if StepName.ENHANCEMENT in steps:  # what enhancer.model 'auto' resolved to
                 records.record_enhancer(db, run_id, result["model"], result["version"])
+            if StepName.UNCERTAINTY in steps:
+                records.record_trust(db, run_id, trust_summary(result))
     return {"run_id": run_id, "task": name.value, "camera": camera, "seconds": seconds}
 
 

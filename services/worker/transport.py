@@ -1,6 +1,4 @@
-"""Two kombu transports, each a small change to kombu's own so that `acks_late` holds.
-
-`Transport`: kombu's SQLAlchemy transport (the embedded, server-less broker), made crash-safe.
+"""kombu's SQLAlchemy transport (the embedded, server-less broker), made crash-safe.
 
 The stock transport marks a message invisible when a worker takes it and never looks at it
 again: a worker killed mid-task (kill -9, power loss) loses the message, and acked ones pile up
@@ -14,12 +12,7 @@ URL (`sqlite:///broker.db`); the transport options take `visibility_timeout` (se
 On SQLite, a worker waiting for work is woken by whoever puts a message
 (services.worker.wakeup) instead of only polling: `polling_interval` is then a fallback.
 
-`RedisTransport`: kombu's Redis transport, except that losing the broker connection while
-tasks are unacked no longer stops the worker. (With Celery 5.7 / kombu 5.7, closing the dead
-channel a second time, and acking a task that finished after the loss, find the transport torn
-down and raise AttributeError, which Celery treats as unrecoverable.) Nothing is lost by
-skipping those: Redis keeps unacked messages and redelivers them after the visibility timeout,
-and the redelivered task finds its step done.
+Redis has its own: services.worker.redis_transport.
 """
 
 from __future__ import annotations
@@ -32,7 +25,6 @@ from datetime import datetime, timedelta
 from queue import Empty
 from typing import Any
 
-from kombu.transport import redis as kombu_redis
 from kombu.transport import sqlalchemy as sqla
 from kombu.transport import virtual
 from kombu.utils.encoding import bytes_to_str
@@ -251,48 +243,6 @@ class Transport(sqla.Transport):
             self._waiter.close()
             self._waiter = None
         super().close_connection(connection)
-
-
-class RedisQoS(kombu_redis.QoS):
-    """Redis QoS that leaves messages of a dead connection in Redis instead of crashing."""
-
-    def _torn_down(self) -> bool:
-        transport = self.channel.connection
-        return transport is None or transport.client is None
-
-    def restore_unacked(self, client: Any = None) -> None:
-        if client is None and self._torn_down():
-            log.warning(
-                "broker connection lost with %d unacked message(s); Redis redelivers them after "
-                "the visibility timeout",
-                len(self._delivered),
-            )
-            self._delivered.clear()
-            return
-        super().restore_unacked(client)
-
-    def ack(self, delivery_tag: str) -> None:
-        # A task that outlived its connection: it is redelivered, and skips itself as done.
-        if self._torn_down():
-            log.warning("cannot ack %s on a lost connection; it will be redelivered", delivery_tag)
-            virtual.QoS.ack(self, delivery_tag)
-            return
-        super().ack(delivery_tag)
-
-    def reject(self, delivery_tag: str, requeue: bool = False) -> None:
-        if self._torn_down():
-            log.warning("cannot reject %s on a lost connection", delivery_tag)
-            virtual.QoS.ack(self, delivery_tag)
-            return
-        super().reject(delivery_tag, requeue=requeue)
-
-
-class RedisChannel(kombu_redis.Channel):
-    QoS = RedisQoS
-
-
-class RedisTransport(kombu_redis.Transport):
-    Channel = RedisChannel
 
 
 def restore_all(url: str, message_tablename: str = "kombu_message") -> int:

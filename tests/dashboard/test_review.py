@@ -86,6 +86,12 @@ def test_upload_process_review_compare_download(
     assert {"pelvis", "hips", "knees", "ankles"} <= set(groups), groups
     assert page.locator("#angles figcaption", has_text="(°)").count() > 5
     assert page.locator("#sync-table tr[data-camera]").count() == 2
+    # how far to trust it: a verdict at the top, a 1-sigma band and a badge per DOF
+    page.wait_for_selector("#trust[data-flagged]", timeout=UI_TIMEOUT_MS)
+    assert page.locator("#trust").get_attribute("data-flagged") in ("true", "false")
+    assert page.locator("#angles path.band").count() >= 10
+    badges = page.locator("#angles .dof-badge").all_inner_texts()
+    assert len(badges) >= 10 and all("±" in b and b.endswith("°") for b in badges), badges
     page.screenshot(path=artifacts_dir / "05-trial.png", full_page=True)
 
     # 5) scrub: the frame counter and the cursor move

@@ -26,7 +26,7 @@ from services.db.subjects import create_subject
 from services.settings import get_settings
 
 MODEL_TABLES = set(Base.metadata.tables)
-HEAD = "0003"
+HEAD = "0004"
 
 
 def _tables(url: str) -> set[str]:
@@ -213,7 +213,7 @@ def test_flat_run_settings_become_the_whole_nested_config(empty_database_url: st
     from dataclasses import replace
 
     from pipeline.config import CameraSelection, RunConfig
-    from pipeline.stage_configs import EnhancerConfig, FilterConfig, IKConfig
+    from pipeline.stage_configs import EnhancerConfig, FilterConfig, IKConfig, UncertaintyConfig
     from services.db.batches import create_batch
     from services.db.runs import settings_hash
     from services.db.tables import Batch, Run
@@ -237,13 +237,14 @@ def test_flat_run_settings_become_the_whole_nested_config(empty_database_url: st
         with Session(engine) as db:
             run = db.get_one(Run, run_id)
             config = RunConfig.from_dict(run.settings)
-            # Filled in with the defaults those runs ran with (IK at 1e-7 and the enhancer
-            # named, not 'auto', then), not today's.
+            # Filled in with the defaults those runs ran with (IK at 1e-7, the enhancer
+            # named, not 'auto', and no uncertainty step then), not today's.
             expected = RunConfig(
                 selection=CameraSelection(("cam0", "cam1")),
                 filter=FilterConfig(cutoff_hz=8.0),
                 enhancer=EnhancerConfig(model="opencap-v0.3"),
                 ik=IKConfig(accuracy=1e-7),
+                uncertainty=UncertaintyConfig(mode="off"),
             )
             assert config.pose.model == "stub" and config.enhancer.model == "opencap-v0.3"
             assert config == replace(expected, pose=config.pose, ik_workers=config.ik_workers)

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import is_dataclass, replace
 
 import pytest
 
-from pipeline.config import LIMITS, RunConfig, default_of, help_text, select_cameras
+from pipeline.config import (
+    LIMITS,
+    FieldSpec,
+    RunConfig,
+    default_of,
+    field_specs,
+    help_text,
+    select_cameras,
+)
 from pipeline.errors import ConfigError, PipelineError
 
 
@@ -60,3 +68,61 @@ def test_the_camera_subset_keeps_calibration_order() -> None:
     with pytest.raises(ConfigError, match="at least 2 cameras") as caught:
         select_cameras(["c0", "c1"], ["c0"])
     assert caught.value.path == "selection.cameras"
+
+
+def _numeric_specs(cls: type = RunConfig, prefix: str = "") -> list[FieldSpec]:
+    out = []
+    for spec in field_specs(cls, prefix):
+        if is_dataclass(spec.type):
+            out += _numeric_specs(spec.type, f"{spec.path}.")
+        elif spec.type in (int, float, int | None, float | None):
+            out.append(spec)
+    return out
+
+
+def test_every_numeric_setting_is_bounded_on_both_sides() -> None:
+    """-1e308 and 1e10 were accepted by fields with one bound or none (issue 27)."""
+    specs = _numeric_specs()
+    assert len(specs) > 30
+    for spec in specs:
+        lim = spec.limits
+        assert (lim.gt, lim.ge) != (None, None) and (lim.lt, lim.le) != (None, None), spec.path
+        head, *middle, leaf = spec.path.split(".")
+        for absurd in (-1e308, 1e308):
+            doc: dict = {leaf: absurd if spec.type in (float, float | None) else int(absurd)}
+            for key in reversed([head, *middle]):
+                doc = {key: doc}
+            with pytest.raises(ConfigError, match="must be") as caught:
+                RunConfig.from_dict(doc)
+            assert caught.value.path == spec.path
+
+
+@pytest.mark.parametrize(
+    ("doc", "path", "words"),
+    [
+        ({"scaling": {"min_factor": 5, "max_factor": 0.1}}, "scaling", "below max_factor 0.1"),
+        ({"scaling": {"min_factor": 1.2, "max_factor": 1.2}}, "scaling", "below max_factor"),
+        (
+            {"scaling": {"static_window": {"min_window_s": 2, "window_s": 1}}},
+            "scaling.static_window",
+            "at most window_s 1",
+        ),
+        (
+            {"scaling": {"static_window": {"start_threshold_mm": 20, "max_threshold_mm": 15}}},
+            "scaling.static_window",
+            "at most max_threshold_mm 15",
+        ),
+        ({"ik": {"task_weights": [["pelvis_tx", -1.0]]}}, "ik", "pelvis_tx's weight -1"),
+        ({"ik": {"task_weights": [["pelvis_tx", 1e300]]}}, "ik", "<= 1e\\+06"),
+    ],
+)
+def test_settings_that_contradict_each_other_are_refused(doc: dict, path: str, words: str) -> None:
+    with pytest.raises(ConfigError, match=words) as caught:
+        RunConfig.from_dict(doc)
+    assert caught.value.path == path
+
+
+def test_the_defaults_keep_their_own_invariants() -> None:
+    assert RunConfig.from_dict(RunConfig().to_dict()) == RunConfig()
+    RunConfig.from_dict({"scaling": {"min_factor": 0.9, "max_factor": 1.1}})
+    RunConfig.from_dict({"scaling": {"static_window": {"min_window_s": 1, "window_s": 1}}})

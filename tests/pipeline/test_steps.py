@@ -23,12 +23,21 @@ def test_the_roles_steps_are_the_documented_order() -> None:
     common = ["pose", "triangulation", "enhancement"]
     assert names == {
         "static": [*common, "scaling"],
-        "dynamic": [*common, "ik"],
-        "self_scaling": [*common, "scaling", "ik"],
+        "dynamic": [*common, "ik", "uncertainty"],
+        "self_scaling": [*common, "scaling", "ik", "uncertainty"],
     }
     assert role("static") == "static" and role("static", True) == "static"
     assert role("dynamic") == "dynamic" and role("dynamic", True) == "self_scaling"
-    expected = ("pose", "sync", "triangulation", "filtering", "enhancement", "scaling", "ik")
+    expected = (
+        "pose",
+        "sync",
+        "triangulation",
+        "filtering",
+        "enhancement",
+        "scaling",
+        "ik",
+        "uncertainty",
+    )
     assert recorded_steps() == expected
 
 
@@ -99,7 +108,8 @@ def test_an_added_step_runs_in_each_trial(monkeypatch, tmp_path: Path) -> None:
         "check",
         "scaling",
     ]
-    assert list(reports["walk"]["steps"]) == [*poses, "triangulation", "enhancement", "check", "ik"]
+    walk = [*poses, "triangulation", "enhancement", "check", "ik", "uncertainty"]
+    assert list(reports["walk"]["steps"]) == walk
     assert reports["walk"]["steps"]["check"] == {"ran": "check"}
     assert [c for c in calls.log if c[0] == "check"] == [
         ("check", "still", None),
@@ -114,7 +124,7 @@ def test_with_no_static_trial_the_session_step_runs_once(monkeypatch, tmp_path: 
     _with_extra_step(monkeypatch, calls)
     session = _session(("walk", "dynamic"), ("run", "dynamic"))
     reports = process.process_session(session, tmp_path, RunConfig(ik_workers=1))
-    tail = ["triangulation", "enhancement", "check", "scaling", "ik"]
+    tail = ["triangulation", "enhancement", "check", "scaling", "ik", "uncertainty"]
     assert list(reports["run"]["steps"]) == ["pose:cam0", "pose:cam1", *tail]
     order = [(name, trial) for name, trial, _ in calls.log if name != "pose"]
     assert order == [
@@ -126,5 +136,7 @@ def test_with_no_static_trial_the_session_step_runs_once(monkeypatch, tmp_path: 
         ("check", "run"),
         ("scaling", "walk"),  # once, for both
         ("ik", "walk"),
+        ("uncertainty", "walk"),
         ("ik", "run"),
+        ("uncertainty", "run"),
     ]

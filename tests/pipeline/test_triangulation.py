@@ -3,7 +3,7 @@ import pytest
 
 from pipeline.camera import Camera
 from pipeline.errors import InputShapeError, TriangulationError
-from pipeline.triangulation import triangulate
+from pipeline.triangulation import check_camera_spacing, solve_weighted_dlt, triangulate
 
 K_CAM = np.array([[1000.0, 0.0, 640.0], [0.0, 1000.0, 360.0], [0.0, 0.0, 1.0]])
 DIST = np.array([-0.12, 0.05, 0.0005, -0.0003, 0.0])
@@ -123,3 +123,23 @@ def test_two_views_that_disagree_give_nan() -> None:
     assert np.isfinite(tri.points[0, 1:]).all() and np.isfinite(tri.points[1:]).all()
     kept = triangulate(pts, conf, cams, max_reproj_px=None)
     assert np.isfinite(kept.points[0, 0]).all() and kept.reprojection_error_px[0, 0] > 15.0
+
+
+def test_two_cameras_at_one_place_are_named() -> None:
+    X, uv, conf, cams = scene(3)
+    twin = Camera("cam9", cams[0].K, cams[0].dist, cams[0].image_size, cams[0].R, cams[0].t)
+    with pytest.raises(TriangulationError, match="cameras cam0 and cam9 are at the same place"):
+        triangulate(uv, conf, [cams[0], twin, cams[2]])
+    check_camera_spacing(cams)  # a real rig passes
+    near = Camera("cam9", cams[0].K, cams[0].dist, (1280, 720), cams[0].R, cams[0].t + 0.004)
+    with pytest.raises(TriangulationError, match=r"\(6\.9 mm apart"):
+        check_camera_spacing([cams[0], near], "rig.toml")
+
+
+def test_nothing_seen_twice_solves_to_nothing() -> None:
+    """A camera that detected nobody leaves no DLT system: an empty answer, not a crash."""
+    assert solve_weighted_dlt(np.zeros((0, 2, 2, 4)), np.zeros((0, 2))).shape == (0, 3)
+    X, uv, conf, cams = scene(2)
+    uv[1] = np.nan
+    tri = triangulate(uv, conf, cams)
+    assert np.isnan(tri.points).all() and (tri.n_views == 0).all()

@@ -108,3 +108,32 @@ def test_no_swap_on_clean_views(walk) -> None:
     cams = list(virtual_rig(5, 3).cameras)
     _, swapped = fix_left_right(observe(walk, cams, noise_px=3.0), cams, 0.2)
     assert not swapped.any()
+
+
+@pytest.mark.parametrize(("n_cams", "pair"), [(2, (0, 1)), (4, (1, 3))])
+def test_two_cameras_given_each_others_keypoints_are_named(walk, n_cams, pair) -> None:
+    """Two cameras' names swapped (in the calibration, or their files): a `done` run with a
+    high reprojection error and, now, a warning naming both."""
+    cams = list(virtual_rig(5, n_cams).cameras)
+    kp = observe(walk, cams)
+    res = triangulate_trial(kp, cams, FPS, 0.2, 15.0)
+    assert res.report["swapped_cameras"] is None
+    assert not any("swapped" in w for w in res.report["warnings"])
+    i, j = pair
+    order = list(range(n_cams))
+    order[i], order[j] = j, i
+    swapped = triangulate_trial(kp[order], cams, FPS, 0.2, 15.0)
+    found = swapped.report["swapped_cameras"]
+    assert found is not None and sorted(found["cameras"]) == [f"cam{i}", f"cam{j}"]
+    assert found["swapped_px"] * 3 < found["as_named_px"]
+    assert swapped.report["reprojection_px"]["mean"] > 3 * res.report["reprojection_px"]["mean"]
+    words = [w for w in swapped.report["warnings"] if "look swapped" in w]
+    assert len(words) == 1 and f"cam{i}" in words[0] and f"cam{j}" in words[0]
+
+
+def test_a_miscalibrated_camera_is_not_called_swapped(walk) -> None:
+    cams = list(virtual_rig(5, 4).cameras)
+    real = cams.copy()
+    real[2] = rotated(cams[2], 3.0)
+    res = triangulate_trial(observe(walk, real), cams, FPS, 0.2, 15.0)
+    assert res.report["swapped_cameras"] is None

@@ -22,7 +22,7 @@ from typing import Annotated
 import numpy as np
 from fastapi import APIRouter, Depends, Path, Query, Request, status
 from fastapi.responses import FileResponse
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi.security import APIKeyQuery, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from pipeline.errors import KeypointFileError
@@ -54,9 +54,16 @@ router = APIRouter(tags=["media"])
 VIDEO_URL_TTL_S = 15 * 60
 CameraPath = Annotated[str, Path(min_length=1, max_length=64)]
 #: A signature is HMAC-SHA256 in lowercase hex; anything else is refused before any compare.
-SIGNATURE_PATTERN = "^[0-9a-f]{64}$"
+SIGNATURE = re.compile("[0-9a-f]{64}")
 _CAMERA_DIR = re.compile(r"/cam(\d+)/[^/]+$")
 _bearer = HTTPBearer(auto_error=False)
+# The signed link is the other way in, so the spec lists it as an alternative to the bearer
+# token (a <video> sends neither header nor token).
+_signed = APIKeyQuery(
+    name="signature",
+    auto_error=False,
+    description="the signature of a link from GET /trials/{trial_id}/videos (lowercase hex)",
+)
 
 
 def _signature(settings: Settings, trial_id: int, camera: str, viewer: int, expires: int) -> str:
@@ -119,7 +126,8 @@ def _signed_trial(
     viewer, expires, signature = link
     now = time.time()
     expected = _signature(settings, trial_id, camera, viewer, expires)
-    valid = hmac.compare_digest(signature.encode(), expected.encode())
+    well_formed = SIGNATURE.fullmatch(signature) is not None  # ASCII hex: comparable bytes
+    valid = well_formed and hmac.compare_digest(signature.encode(), expected.encode())
     owner = accounts.live_token_owner(db, viewer) if valid else None
     if not valid or not now <= expires <= now + VIDEO_URL_TTL_S + 60 or owner is None:
         raise ApiError(
@@ -140,9 +148,7 @@ def _video_target(
         int | None, Query(ge=1, le=2**62, description="from a signed URL: the token it is for")
     ] = None,
     expires: Annotated[int | None, Query(ge=0, le=2**62, description="from a signed URL")] = None,
-    signature: Annotated[
-        str | None, Query(pattern=SIGNATURE_PATTERN, description="from a signed URL")
-    ] = None,
+    signature: Annotated[str | None, Depends(_signed)] = None,
 ) -> _VideoTarget:
     if signature is not None:
         link = (viewer or 0, expires or 0, signature)

@@ -29,7 +29,7 @@ from services.api.processing import (
     resolve_settings,
     session_cameras,
 )
-from services.api.schemas.common import DateTime, Id, Page
+from services.api.schemas.common import CreatedAfter, CreatedBefore, Page, QueryId
 from services.api.schemas.runs import RunOverrides, RunPublic, RunQueued
 from services.db import runs
 from services.db.enums import RunStatus
@@ -98,11 +98,11 @@ async def list_runs(
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
-    trial_id: Annotated[Id | None, Query()] = None,
-    batch_id: Annotated[Id | None, Query()] = None,
+    trial_id: Annotated[QueryId | None, Query()] = None,
+    batch_id: Annotated[QueryId | None, Query()] = None,
     status_: Annotated[RunStatus | None, Query(alias="status")] = None,
-    created_after: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
-    created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
+    created_after: CreatedAfter = None,
+    created_before: CreatedBefore = None,
 ) -> Page[RunPublic]:
     """The user's runs, newest first, e.g. `?status=failed` or `?batch_id=3`."""
     page = await db_call(
@@ -136,8 +136,8 @@ async def list_trial_runs(
     db: SessionDep,
     paging: PagingDep,
     status_: Annotated[RunStatus | None, Query(alias="status")] = None,
-    created_after: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
-    created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
+    created_after: CreatedAfter = None,
+    created_before: CreatedBefore = None,
 ) -> Page[RunPublic]:
     """The trial's runs, newest first (GET /runs?trial_id=..., after the ownership check)."""
     return await list_runs(

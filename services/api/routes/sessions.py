@@ -22,7 +22,7 @@ from services.api.download import session_zip_entries, stream_zip
 from services.api.errors import ApiError
 from services.api.processing import BUSY
 from services.api.responses import commit_response
-from services.api.schemas.common import DateTime, Id, Page
+from services.api.schemas.common import CreatedAfter, CreatedBefore, Page, QueryId
 from services.api.schemas.sessions import SessionCreate, SessionPublic, SessionUpdate
 from services.db import capture
 from services.db.tables import CaptureSession, Trial
@@ -36,9 +36,9 @@ async def list_sessions(
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
-    subject_id: Annotated[Id | None, Query()] = None,
-    created_after: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
-    created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
+    subject_id: Annotated[QueryId | None, Query()] = None,
+    created_after: CreatedAfter = None,
+    created_before: CreatedBefore = None,
 ) -> Page[SessionPublic]:
     page = await db_call(
         request,

@@ -11,7 +11,7 @@ from services.api.deps import CurrentUser, OwnedTrial, PagingDep, SessionDep, St
 from services.api.errors import ApiError, not_found
 from services.api.processing import BUSY
 from services.api.responses import commit_response
-from services.api.schemas.common import DateTime, Id, Page
+from services.api.schemas.common import CreatedAfter, CreatedBefore, Page, QueryId
 from services.api.schemas.trials import TrialCreate, TrialPublic, TrialUpdate
 from services.db import capture
 from services.db.enums import TrialKind, TrialStatus
@@ -34,11 +34,11 @@ async def list_trials(
     user: CurrentUser,
     db: SessionDep,
     paging: PagingDep,
-    session_id: Annotated[Id | None, Query()] = None,
+    session_id: Annotated[QueryId | None, Query()] = None,
     status_: Annotated[TrialStatus | None, Query(alias="status")] = None,
     kind: Annotated[TrialKind | None, Query()] = None,
-    created_after: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
-    created_before: Annotated[DateTime | None, Query(description="timezone-aware")] = None,
+    created_after: CreatedAfter = None,
+    created_before: CreatedBefore = None,
 ) -> Page[TrialPublic]:
     page = await db_call(
         request,

@@ -205,7 +205,12 @@ def _accept_keypoints(
     try:
         probe = probe_keypoints(store.path_for(stored.key))
     except KeypointProbeError as exc:
-        raise _unprocessable(FILE_FIELD, f"{stored.filename}: {exc.message}") from None
+        code = (
+            status.HTTP_413_CONTENT_TOO_LARGE
+            if exc.too_large
+            else status.HTTP_422_UNPROCESSABLE_CONTENT
+        )
+        raise ApiError(code, FILE_FIELD, f"{stored.filename}: {exc.message}") from None
     if not stored.key.endswith(f".{probe.format}"):
         uid = uuid.UUID(PurePosixPath(stored.key).stem)
         moved = upload_key(trial.session_id, trial.id, uid, UploadKind.KEYPOINTS, probe.format)

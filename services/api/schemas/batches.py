@@ -3,7 +3,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictBool
 
 from services.api.schemas.common import DateTime, Id, PublicModel, Text
 from services.api.schemas.runs import RunOverrides
@@ -19,8 +19,14 @@ class BatchFilter(BaseModel):
 
     session_ids: list[Id] | None = Field(default=None, max_length=MAX_FILTER_IDS)
     trial_ids: list[Id] | None = Field(default=None, max_length=MAX_FILTER_IDS)
-    created_after: DateTime | None = Field(default=None, description="trial created at/after")
-    created_before: DateTime | None = Field(default=None, description="trial created before")
+    created_after: DateTime | None = Field(
+        default=None, description="trial created at/after; timezone-aware"
+    )
+    created_before: DateTime | None = Field(
+        default=None,
+        description="trial created before; timezone-aware (before `created_after`: no trial "
+        "matches)",
+    )
     enhancer: Text | None = Field(
         default=None, max_length=100, description="trials with any run that ran this enhancer"
     )
@@ -31,7 +37,9 @@ class BatchCreate(BaseModel):
 
     filter: BatchFilter
     settings: RunOverrides = Field(default_factory=RunOverrides)
-    all_users: bool = Field(default=False, description="admins only: match every user's trials")
+    all_users: StrictBool = Field(
+        default=False, description="admins only: match every user's trials"
+    )
 
 
 class BatchPublic(PublicModel):

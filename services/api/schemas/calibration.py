@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from pipeline.camera import DIST_COUNTS
-from services.api.schemas.common import Number
+from services.api.schemas.common import INTEGRAL, Number
 
 MAX_CAMERAS = 64
 CAMERA_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}$"
@@ -37,7 +37,7 @@ One = Annotated[Number, Field(ge=1, le=1)]
 Coefficient = Annotated[Number, Field(ge=-1e4, le=1e4)]
 Unit = Annotated[Number, Field(ge=-1.0, le=1.0)]
 Metres = Annotated[Number, Field(ge=-MAX_TRANSLATION_M, le=MAX_TRANSLATION_M)]
-Side = Annotated[int, Field(strict=True, ge=1, le=MAX_IMAGE_SIDE_PX)]
+Side = Annotated[int, Field(strict=True, ge=1, le=MAX_IMAGE_SIDE_PX), INTEGRAL]
 Rotation = tuple[tuple[Unit, Unit, Unit], tuple[Unit, Unit, Unit], tuple[Unit, Unit, Unit]]
 
 
@@ -53,6 +53,8 @@ class CameraDoc(BaseModel):
         min_length=min(DIST_COUNTS),
         max_length=max(DIST_COUNTS),
         description=f"OpenCV's {', '.join(map(str, DIST_COUNTS))} distortion coefficients",
+        # The counts between (6, 10, ...) are refused: the spec says so with one length each.
+        json_schema_extra={"anyOf": [{"minItems": n, "maxItems": n} for n in DIST_COUNTS]},
     )
     R: Rotation = Field(description="3x3 rotation, world -> camera")
     t: tuple[Metres, Metres, Metres] = Field(description="translation, metres")

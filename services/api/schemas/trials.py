@@ -2,9 +2,10 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 
 from services.api.schemas.common import Id, Name, PublicModel
+from services.api.schemas.runs import RunTrust
 from services.db.enums import TrialKind, TrialStatus
 
 
@@ -26,3 +27,6 @@ class TrialPublic(PublicModel):
     status: TrialStatus
     current_run_id: int | None
     created_at: datetime
+    trust: RunTrust | None = Field(
+        default=None, description="the current run's trust (its per-DOF intervals and flags)"
+    )

@@ -1,4 +1,6 @@
+import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -6,11 +8,16 @@ import pytest
 
 from pipeline.errors import KeypointFileError, UnknownLayoutError
 from pipeline.pose.keypoint_files import (
+    MAX_FRAMES,
+    KeypointLimitError,
     inspect_keypoints_npz,
+    openpose_frames,
     read_keypoints_npz,
     read_openpose_json,
+    require_detections,
     write_keypoints_npz,
 )
+from pipeline.pose.keypoint_zip import ZipLimits
 from pipeline.pose.layouts import BODY_25, BODY_25B, COCO_WHOLEBODY_133, HALPE_26, Layout
 from pipeline.pose.result import PoseResult
 
@@ -164,3 +171,117 @@ def test_inspect_npz_by_its_headers(tmp_path: Path) -> None:
     np.savez(tmp_path / "nolayout.npz", keypoints=kp)
     with pytest.raises(KeypointFileError, match="lacks layout"):
         inspect_keypoints_npz(tmp_path / "nolayout.npz")
+
+
+def _npy(
+    array: np.ndarray | None = None, *, header: dict | None = None, data: bytes = b""
+) -> bytes:
+    """An .npy member: an array's, or a header that claims anything followed by ``data``."""
+    buffer = io.BytesIO()
+    if array is not None:
+        np.lib.format.write_array(buffer, array, allow_pickle=False)
+    else:
+        np.lib.format.write_array_header_1_0(buffer, header)
+        buffer.write(data)
+    return buffer.getvalue()
+
+
+def _npz(path: Path, **members: bytes) -> Path:
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in members.items():
+            zf.writestr(f"{name}.npy", data)
+    return path
+
+
+def test_a_header_that_claims_a_billion_frames_allocates_nothing(tmp_path: Path) -> None:
+    """6.7 kB claiming (1e9, 25, 3) was stored as 1e9 frames and took a worker down asking
+    for 559 GiB; the header must agree with the bytes stored before anything is loaded."""
+    claim = {"descr": "<f8", "fortran_order": False, "shape": (10**9, 25, 3)}
+    path = _npz(
+        tmp_path / "forged.npz",
+        keypoints=_npy(header=claim, data=bytes(4800)),
+        layout=_npy(np.array("body-25")),
+    )
+    assert path.stat().st_size < 10_000
+    for read in (inspect_keypoints_npz, read_keypoints_npz):
+        with pytest.raises(KeypointFileError, match=r"declares float64 \(1000000000, 25, 3\)"):
+            read(path)
+    # A layout (or fps) that claims to be huge is refused the same way, before it is loaded.
+    big = {"descr": "<U7", "fortran_order": False, "shape": (10**9,)}
+    lies = _npz(
+        tmp_path / "layout.npz", keypoints=_npy(np.zeros((3, 25, 3))), layout=_npy(header=big)
+    )
+    with pytest.raises(KeypointFileError, match="layout.npy's header declares"):
+        read_keypoints_npz(lies)
+    many = _npz(
+        tmp_path / "layouts.npz",
+        keypoints=_npy(np.zeros((3, 25, 3))),
+        layout=_npy(np.array(["body-25"] * 1000)),
+    )
+    with pytest.raises(KeypointFileError, match=r"\(1000,\); it must be one value"):
+        inspect_keypoints_npz(many)
+
+
+def test_frames_are_capped_as_a_json_zip_is(tmp_path: Path) -> None:
+    """300,000 frames in 175 kB (180 MB inflated) was accepted; a JSON zip stops at 100,000."""
+    assert ZipLimits().max_members == MAX_FRAMES == 100_000
+    np.savez_compressed(
+        tmp_path / "long.npz", keypoints=np.zeros((300_000, 25, 3)), layout=np.str_("body-25")
+    )
+    assert (tmp_path / "long.npz").stat().st_size < 200_000
+    with pytest.raises(KeypointLimitError, match="300,000 frames, over the limit of 100,000"):
+        read_keypoints_npz(tmp_path / "long.npz")
+    edge = np.zeros((MAX_FRAMES, 17, 3), np.uint8)  # integer pixels are numbers too
+    np.savez(tmp_path / "edge.npz", keypoints=edge, layout="coco-17")
+    assert inspect_keypoints_npz(tmp_path / "edge.npz").n_frames == MAX_FRAMES
+
+
+def test_missing_and_absurd_keypoints_are_named(tmp_path: Path) -> None:
+    np.savez(tmp_path / "nan.npz", keypoints=np.full((40, 26, 3), np.nan), layout="halpe-26")
+    inspect_keypoints_npz(tmp_path / "nan.npz")  # headers alone cannot tell
+    with pytest.raises(KeypointFileError, match="no keypoint is present in any of its 40 frames"):
+        inspect_keypoints_npz(tmp_path / "nan.npz", scan_values=True)
+    kp = person(26, 200, 1.0, np.random.default_rng(4))[None].repeat(40, axis=0)
+    kp[7, 3, :2] = 1e300
+    np.savez(tmp_path / "huge.npz", keypoints=kp, layout="halpe-26")
+    for read in (lambda p: inspect_keypoints_npz(p, scan_values=True), read_keypoints_npz):
+        with pytest.raises(
+            KeypointFileError, match=r"huge.npz: keypoint coordinates reach 1e\+300"
+        ):
+            read(tmp_path / "huge.npz")
+    kp[7, 3, 2] = 0.0  # a missing keypoint's coordinates are never used
+    np.savez(tmp_path / "ok.npz", keypoints=kp, layout="halpe-26")
+    assert inspect_keypoints_npz(tmp_path / "ok.npz", scan_values=True).n_present == 40 * 26 - 1
+    assert np.isnan(read_keypoints_npz(tmp_path / "ok.npz").keypoints[7, 3, 0])
+    frame = kp[0].copy()
+    frame[0, 0] = -2e5
+    with pytest.raises(KeypointFileError, match="reach 2e"):
+        openpose_frames([[frame.ravel().tolist()]], ["f.json"], "cam0_json")
+
+
+def test_values_are_scanned_in_either_memory_order(tmp_path: Path) -> None:
+    """An array saved from a transposed (Fortran-ordered) buffer keeps x, y and confidence in
+    three blocks; the chunked scan pairs them as numpy.load does."""
+    rng = np.random.default_rng(5)
+    kp = rng.uniform(0, 1000, (2_600, 2, 26, 3))  # two people, over two 65,536-triple chunks
+    kp[..., 2] = np.where(rng.uniform(size=kp.shape[:3]) < 0.3, 0.0, 0.8)
+    kp[11, 1, 4] = (np.nan, 5.0, 0.9)
+    present = int(((kp[..., 2] > 0) & np.isfinite(kp[..., :2]).all(axis=-1)).sum())
+    for name, array in (("c", kp), ("f", np.asfortranarray(kp))):
+        np.savez(tmp_path / f"{name}.npz", keypoints=array, layout="halpe-26")
+        assert (
+            inspect_keypoints_npz(tmp_path / f"{name}.npz", scan_values=True).n_present == present
+        )
+    kp[2_599, 1, 25] = (3e5, 1.0, 0.5)  # in the last chunk
+    np.savez(tmp_path / "f.npz", keypoints=np.asfortranarray(kp), layout="halpe-26")
+    with pytest.raises(KeypointFileError, match="reach 3e"):
+        inspect_keypoints_npz(tmp_path / "f.npz", scan_values=True)
+
+
+def test_a_camera_that_sees_nobody_is_named() -> None:
+    empty = np.full((12, 26, 3), np.nan)
+    empty[..., 2] = 0.0
+    with pytest.raises(KeypointFileError, match="camera cam2: no person is found in any of the 12"):
+        require_detections(PoseResult(empty, HALPE_26, "v"), "cam2", "its video v.mp4")
+    empty[5, 0] = (10.0, 10.0, 0.5)
+    require_detections(PoseResult(empty, HALPE_26, "v"), "cam2", "its video v.mp4")

@@ -77,7 +77,8 @@ def test_only_admins_list_and_create_users(api: Api, alice: Account) -> None:
     )
     assert again.status_code == 409 and again.json()["detail"]["field"] == "email"
     bad = api.client.post(f"{API}/users", json={"email": "nope"}, headers=admin.headers)
-    assert bad.status_code == 422 and bad.json()["detail"]["field"] == "email"
+    # The spec's pattern refuses it (FastAPI's list names the field).
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "email"]
     listed = api.ok(api.client.get(f"{API}/users?limit=500", headers=admin.headers))
     assert {alice.id, admin.id, created["id"]} <= {u["id"] for u in listed["data"]}
     assert (

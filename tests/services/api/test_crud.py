@@ -98,7 +98,8 @@ def test_session_list_filters_by_date(api: Api, alice: Account) -> None:
         params={"created_after": later.isoformat(), "created_before": before.isoformat()},
         headers=h,
     )
-    assert reversed_.status_code == 422
+    # A range that ends before it starts is allowed by the spec, and empty.
+    assert api.ok(reversed_) == {"data": [], "count": 0}
 
 
 def test_trial_crud_filters_and_delete(api: Api, alice: Account, database_url: str) -> None:

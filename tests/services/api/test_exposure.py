@@ -70,8 +70,8 @@ def test_failed_authentication_is_rate_limited(api: Api, alice: Account) -> None
     assert set(codes) == {401}
     blocked = c.get(f"{API}/subjects", headers={"Authorization": "Bearer mf_wrong"})
     assert blocked.status_code == 429 and int(blocked.headers["retry-after"]) >= 1
-    # The address is blocked, whatever it sends (the test client has one address).
-    assert c.get(f"{API}/subjects", headers=alice.headers).status_code == 429
+    # Only the wrong tokens: a valid one from the same address still gets in.
+    assert c.get(f"{API}/subjects", headers=alice.headers).status_code == 200
 
 
 def _video_trial(api: Api, who: Account, database_url: str) -> int:

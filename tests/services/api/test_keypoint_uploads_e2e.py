@@ -95,3 +95,30 @@ def test_npz_and_json_zip_uploads_are_processed(
     want = truth.keypoints_clean.positions[lag : lag + got.n_frames, knee]
     err = np.linalg.norm(got.positions[:, knee] - want, axis=1)
     assert np.nanmedian(err) < 0.01  # metres
+
+
+def test_swapped_cameras_are_named_in_the_triangulation_report(
+    api: Api, alice: Account, store: LocalArtifactStore, database_url: str, tmp_path: Path
+) -> None:
+    """Issue 27: each camera's keypoints uploaded as the other's ended `done`, reprojecting
+    far worse than normal, with no warning."""
+    cams = fixed_pair()
+    truth = synthesize_trial("walk", 4, rate_hz=60.0, duration_s=1.0)
+    session = api.session(alice, calibration=cameras_to_dict(cams))
+    trial = api.trial(alice, session["id"])
+    for cam, other in zip(cams, cams[::-1], strict=True):
+        path = tmp_path / f"{other.name}.npz"
+        write_keypoints_npz(path, keypoints_2d(truth.keypoints_clean, other, "synthetic"))
+        api.ok(api.upload(alice, trial["id"], cam.name, path.read_bytes(), filename=path.name), 201)
+    run = api.ok(
+        api.client.post(f"{API}/trials/{trial['id']}/process", json={}, headers=alice.headers), 202
+    )
+    with session_scope(database_url) as db:
+        ctx = load_run_context(db, store, run["id"])
+    for camera in ctx.cameras:
+        step_pose(ctx.session, ctx.trial, camera, ctx.out, ctx.config)
+    tri = process.step_triangulation(ctx.session, ctx.trial, ctx.out, ctx.config)
+    assert sorted(tri["swapped_cameras"]["cameras"]) == ["cam0", "cam1"]
+    (warning,) = [w for w in tri["warnings"] if "look swapped" in w]
+    assert warning.startswith("cameras cam0 and cam1 look swapped")
+    assert tri["swapped_cameras"]["swapped_px"] < 0.1 < tri["swapped_cameras"]["as_named_px"]

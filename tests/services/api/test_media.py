@@ -203,10 +203,15 @@ def test_video_routes_check_ownership_and_signatures(
         response = api.client.get(bad)
         assert response.status_code == 403, (bad, response.text)
         assert response.json()["detail"]["field"] == "signature"
-    # A signature that is not lowercase hex (e.g. non-ASCII) is a 422, never a 500.
-    for odd in ("%C3%A9", "A" * 64, "0" * 65, "%00" * 64):
+    # A signature that is not lowercase hex (e.g. non-ASCII) is refused, never a 500; NUL is
+    # the input policy's 422.
+    for odd, status in (("%C3%A9", 403), ("A" * 64, 403), ("0" * 65, 403), ("%00" * 64, 422)):
         response = api.client.get(f"{path}?viewer={viewer}&expires={expires}&signature={odd}")
-        assert response.status_code == 422, (odd, response.text)
+        assert response.status_code == status, (odd, response.text)
+    # The spec says either way in: a bearer token or a signed link.
+    spec = api.client.get(f"{API}/openapi.json").json()
+    security = spec["paths"][f"{API}/trials/{{trial_id}}/videos/{{camera}}"]["get"]["security"]
+    assert {next(iter(s)) for s in security} == {"HTTPBearer", "APIKeyQuery"}
     # A camera without a video answers 404 naming it.
     missing = api.client.get(f"{API}/trials/{trial_id}/videos/cam1", headers=alice.headers)
     assert missing.status_code == 404 and "cam1" in missing.json()["detail"]["message"]

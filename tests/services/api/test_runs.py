@@ -198,3 +198,59 @@ def test_pose_override_is_checked(api: Api, alice: Account) -> None:
     assert "add-pose" in bad.json()["detail"]["message"]
     run = api.ok(_process(api, alice, trial_id, {"pose": {"model": "stub"}}), 202)
     assert run["settings"]["pose"] == {"model": "stub"}
+
+
+def _schema(spec: dict, ref: dict) -> dict:
+    """Follow a `$ref` (or the first `anyOf` branch that has one) in the OpenAPI components."""
+    for option in [ref, *ref.get("anyOf", [])]:
+        if "$ref" in option:
+            return spec["components"]["schemas"][option["$ref"].rsplit("/", 1)[1]]
+    return ref
+
+
+def test_settings_out_of_bounds_or_contradicting_are_refused_at_submission(
+    api: Api, alice: Account, dispatcher: RecordingDispatcher
+) -> None:
+    """Issue 27: min_factor 5 > max_factor 0.1 failed in scaling, not at submission, and these
+    fields took -1e308 (or 1e10)."""
+    session = api.session(alice)
+    trial_id = api.uploaded_trial(alice, session["id"])
+    crossed = _process(api, alice, trial_id, {"scaling": {"min_factor": 5, "max_factor": 0.1}})
+    assert crossed.status_code == 422, crossed.text
+    detail = crossed.json()["detail"]
+    assert detail["field"] == "scaling" and "below max_factor 0.1" in detail["message"]
+    window = {"scaling": {"static_window": {"min_window_s": 3.0}}}
+    longer = _process(api, alice, trial_id, window)
+    assert longer.status_code == 422 and "at most window_s 1" in longer.json()["detail"]["message"]
+    paths = {
+        ("scaling", "static_window", "window_step_s"): -1e308,
+        ("scaling", "static_window", "start_threshold_mm"): -1e308,
+        ("scaling", "static_window", "threshold_step_mm"): -1e308,
+        ("scaling", "static_window", "max_threshold_mm"): -1e308,
+        ("triangulation", "views", "left_right", "min_gain"): -1e308,
+        ("triangulation", "views", "left_right", "min_gain_px"): -1e308,
+        ("sync", "min_motion"): 1e10,
+    }
+    for path, value in paths.items():
+        body: dict = {path[-1]: value}
+        for key in reversed(path[:-1]):
+            body = {key: body}
+        refused = _process(api, alice, trial_id, body)
+        assert refused.status_code == 422, (path, refused.text)
+        assert refused.json()["detail"][0]["loc"] == ["body", *path]
+    assert dispatcher.run_ids == []
+    accepted = _process(api, alice, trial_id, {"scaling": {"min_factor": 0.8, "max_factor": 1.2}})
+    assert accepted.status_code == 202, accepted.text
+
+    spec = api.ok(api.client.get(f"{API}/openapi.json"))
+    window = _schema(
+        spec,
+        _schema(spec, spec["components"]["schemas"]["RunOverrides"]["properties"]["scaling"])[
+            "properties"
+        ]["static_window"],
+    )
+    step = window["properties"]["window_step_s"]
+    bounds = next((o for o in step.get("anyOf", [step]) if "exclusiveMinimum" in o), step)
+    assert (bounds["exclusiveMinimum"], bounds["maximum"]) == (0, 60)
+    minimum = _schema(spec, spec["components"]["schemas"]["RunOverrides"]["properties"]["scaling"])
+    assert "below max_factor" in minimum["properties"]["min_factor"]["description"]

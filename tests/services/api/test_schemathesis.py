@@ -4,6 +4,10 @@ content type), for a fixed seed and case count (well under two minutes).
 
 positive_data_acceptance also accepts 422: some rules a JSON Schema cannot state (R is a
 rotation, a camera exists in the session, the trial is ready) refuse schema-valid data.
+
+This is the short run CI affords; the long black-box one (every check, at least 20,000 cases,
+against a real `markerflow serve`, with the same config) is
+`.venv/bin/python -m benchmarks.schemathesis_run --max-examples 420 --seed 27`.
 """
 
 from __future__ import annotations

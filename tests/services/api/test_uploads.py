@@ -8,6 +8,7 @@ from pathlib import Path
 
 from sqlalchemy import select
 
+from benchmarks.hostile_inputs import hostile_npzs
 from services.db.engine import session_scope
 from services.db.tables import Trial, Upload
 from services.storage import LocalArtifactStore
@@ -16,6 +17,7 @@ from tests.services.api.factory import (
     API,
     Account,
     Api,
+    calibration_doc,
     keypoints_npz_bytes,
     keypoints_zip_bytes,
     stored_files,
@@ -258,3 +260,58 @@ def test_uploads_are_refused_while_the_trial_is_queued(
     assert response.status_code == 409 and response.json()["detail"]["field"] == "status"
     with session_scope(database_url) as db:
         assert db.get_one(Trial, trial_id).status.value == "queued"
+
+
+def test_keypoint_files_are_checked_against_what_they_claim(
+    api: Api, alice: Account, store: LocalArtifactStore, database_url: str
+) -> None:
+    """Issue 27: a 6.7 kB NPZ claiming (1e9, 25, 3) was stored with frame_count 1e9 and
+    killed the worker; 300,000 frames had no cap; all-NaN and 1e300 keypoints were accepted
+    and failed in sync. Each is refused naming the file and the fix, and nothing is kept."""
+    trial = _trial(api, alice)
+    npzs = hostile_npzs()
+    expected = {
+        "header claims 1e9 frames": "declares float64 (1000000000, 25, 3)",
+        "300,000 frames": "larger than",  # over this test server's 64 kB upload limit
+        "100,001 frames": "100,001 frames, over the limit of 100,000",
+        "all NaN": "no keypoint is present in any of its 30 frames",
+        "1e300 coordinates": "coordinates reach 1e+300 px",
+    }
+    for name, words in expected.items():
+        content, code = npzs[name]
+        response = api.upload(alice, trial["id"], "cam0", content, filename="walk_cam0.npz")
+        assert response.status_code == code, (name, response.text)
+        detail = response.json()["detail"]
+        assert detail["field"] == "file" and words in detail["message"], (name, detail)
+        if name != "300,000 frames":
+            assert detail["message"].startswith("walk_cam0.npz: ")
+    assert stored_files(store.root) == [] and _uploads(database_url, trial["id"]) == []
+    good = keypoints_npz_bytes(frames=7)
+    fine = api.ok(api.upload(alice, trial["id"], "cam0", good, filename="k.npz"), 201)
+    assert fine["frame_count"] == 7
+
+
+def test_two_cameras_at_one_place_are_refused_with_the_calibration(
+    api: Api, alice: Account
+) -> None:
+    doc = calibration_doc(("left", "right", "side"))
+    doc["cameras"][2].update(R=doc["cameras"][1]["R"], t=doc["cameras"][1]["t"])
+    subject = api.subject(alice)
+    response = api.client.post(
+        f"{API}/sessions",
+        json={"subject_id": subject["id"], "calibration": doc},
+        headers=alice.headers,
+    )
+    assert response.status_code == 422, response.text
+    detail = response.json()["detail"]
+    assert detail["field"] == "calibration"
+    assert "cameras right and side are at the same place (0.0 mm apart" in detail["message"]
+    doc["cameras"][2]["t"] = [0.3, 0.0, 3.0]
+    api.ok(
+        api.client.post(
+            f"{API}/sessions",
+            json={"subject_id": subject["id"], "calibration": doc},
+            headers=alice.headers,
+        ),
+        201,
+    )

@@ -42,17 +42,58 @@ def _app() -> typer.Typer:
     return app
 
 
+@pytest.mark.parametrize(
+    ("form", "scaled_on"),
+    [
+        ("options", "scaled on static.trc 0."),
+        ("positional", "scaled on static.trc 0."),  # the older STATIC TRIAL form
+        ("no static", "scaled on walk.trc (no static trial) 0."),
+        ("trial argument, no static", "scaled on walk.trc (no static trial) 0."),
+    ],
+)
 def test_kinematics_command_writes_the_model_and_motion(
-    trcs: tuple[Path, Path], tmp_path: Path
+    trcs: tuple[Path, Path], tmp_path: Path, form: str, scaled_on: str
 ) -> None:
     static, walk = trcs
-    args = [str(static), str(walk), "--height", "1.70", "--mass", "72", "-o", str(tmp_path)]
+    files = {
+        "options": ["--static", str(static), "--trial", str(walk)],
+        "positional": [str(static), str(walk)],
+        "no static": ["--trial", str(walk)],
+        "trial argument, no static": [str(walk)],
+    }[form]
+    args = [*files, "--height", "1.70", "--mass", "72", "-o", str(tmp_path)]
     result = CliRunner().invoke(_app(), args)
     assert result.exit_code == 0, result.output
-    assert "factors 1.000-1.000" in result.output
+    assert scaled_on in result.output
+    # the generic subject's own markers: every segment scales by 1 (within 1% on frames
+    # of a walk), to the subject's height
+    low, high = map(float, result.output.split("factors ")[1].split(",")[0].split("-"))
+    tolerance = 0.01 if "no static" in form else 0.0005
+    assert 1 - tolerance <= low <= high <= 1 + tolerance, result.output
+    assert "implied height 1.70 m" in result.output
     assert "IK on 20 frames: marker RMS mean" in result.output
     for name in ("scaled_lstm.osim", "walk.mot", "walk_marker_errors.sto", "walk_ik.log"):
         assert (tmp_path / name).is_file(), name
+    if "no static" in form:  # scaled on frames of the walk itself
+        start, end = result.output.split("(no static trial) ")[1].split(" s:")[0].split("-")
+        assert 0 <= float(start) < float(end) <= 19 / 30 + 1e-6
+
+
+@pytest.mark.parametrize(
+    ("files", "message"),
+    [
+        ([], "which trial? add --trial TRIAL.trc"),
+        (["a.trc", "b.trc", "c.trc"], "at most two files"),
+        (["a.trc", "--trial", "b.trc"], "either as an argument or as --trial"),
+        (["a.trc", "b.trc", "--static", "c.trc"], "with --static give only the trial"),
+    ],
+)
+def test_ambiguous_trials_are_usage_errors(tmp_path: Path, files: list[str], message: str) -> None:
+    args = [*files, "--height", "1.7", "--mass", "72", "-o", str(tmp_path)]
+    result = CliRunner().invoke(_app(), args)
+    assert result.exit_code == 2
+    text = " ".join(result.output.replace("│", " ").split())  # unwrapped from rich's box
+    assert message in text, result.output
 
 
 @pytest.mark.parametrize(
@@ -63,7 +104,8 @@ def test_bad_input_is_one_error_line(
 ) -> None:
     static, walk = trcs
     trial = walk if height == "3" else tmp_path / "missing.trc"
-    args = [str(static), str(trial), "--height", height, "--mass", "72", "-o", str(tmp_path)]
+    args = ["--static", str(static), "--trial", str(trial), "--height", height, "--mass", "72"]
+    args += ["-o", str(tmp_path)]
     result = CliRunner().invoke(_app(), args)
     assert result.exit_code == 1
     lines = result.output.strip().splitlines()

@@ -1,13 +1,17 @@
+import io
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
+from rich.console import Console
 from typer.testing import CliRunner
 
 from pipeline.enhancer import default_enhancer
 from pipeline.stage_configs import DEFAULT_ENHANCER
 from pipeline.synthetic.sessions import SessionConfig, write_session
 from services.cli.main import app
+from services.cli.process_cmd import planned_steps, summary_table, sync_cell
 
 
 @pytest.fixture(scope="module")
@@ -25,12 +29,18 @@ def session_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-def test_process_from_video_to_kinematics(session_dir: Path, tmp_path: Path) -> None:
+def test_process_from_video_to_kinematics(
+    session_dir: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "out"
     result = CliRunner().invoke(
         app, ["process", str(session_dir), "-o", str(out), "--pose", "stub", "--ik-workers", "2"]
     )
     assert result.exit_code == 0, result.output
+    # OpenSim writes to file descriptor 1, past CliRunner: its log goes to the log files only
+    console = capfd.readouterr().out + result.output
+    assert "Couldn't find file" not in console and "[info]" not in console, console[:2000]
+    assert "Updating Model file" in (out / "model" / "scale_lstm.log").read_text()
     for trial in ("static", "squat", "sit_to_stand"):
         report = json.loads((out / trial / "report.json").read_text())
         assert report["status"] == "done"
@@ -93,3 +103,67 @@ def test_invalid_session_names_every_problem(tmp_path: Path) -> None:
     assert result.exit_code == 1
     assert "mass_kg 900" in result.output and "missing.json" in result.output
     assert "trials" in result.output and "Traceback" not in result.output
+
+
+def _report(kind: str, offsets: dict[str, int], method: str = "auto") -> dict[str, Any]:
+    sync = {c: {"offset_frames": o} for c, o in offsets.items()}
+    tri = {"frames": 1234, "sync": sync, "sync_method": method, "reprojection_px": {"mean": 11.95}}
+    unc = {"flagged": True, "dofs": {"a": {"sigma_deg": 4.0}, "b": {"sigma_deg": 12.25}}}
+    return {
+        "kind": kind,
+        "status": "done",
+        "steps": {
+            "triangulation": tri,
+            "ik": {"marker_rms_mm": {"mean": 21.5}},
+            **({"uncertainty": unc} if kind == "dynamic" else {}),
+        },
+        "seconds": {"pose:cam01": 100.25, "ik": 3.0},
+    }
+
+
+def test_summary_fits_80_columns_one_line_per_trial() -> None:
+    cams = ("cam01", "cam02", "cam03", "cam04")
+    reports = {
+        "static": _report("static", dict.fromkeys(cams, 0)),
+        "sit_to_stand": _report("dynamic", {"cam01": 0, "cam02": 0, "cam03": 2, "cam04": 0}),
+        "demo": _report("dynamic", dict.fromkeys(cams, 0), method="none"),
+        "walk": {
+            **_report("dynamic", {}),
+            "status": "failed",
+            "failed_step": "pose:cam02",
+            "steps": {},
+        },
+    }
+    console = Console(width=80, record=True, file=io.StringIO())
+    console.print(summary_table(reports))
+    lines = console.export_text().splitlines()
+    assert max(len(line) for line in lines) <= 80
+    rows = {line.split()[0]: line for line in lines if line.strip()}
+    assert len(rows) == 2 + len(reports), "\n".join(lines)  # header, rule, one line a trial
+    assert "cam03 +2" in rows["sit_to_stand"] and "cam01" not in rows["sit_to_stand"]
+    assert "all 0" in rows["static"] and " off " in rows["demo"]
+    assert "failed" in rows["walk"] and "103.2" in rows["demo"]
+    # The mean stated 1-sigma, "!" when the run flagged itself; none for a static trial.
+    assert " 8.1! " in rows["demo"] and "!" not in rows["static"]
+
+
+def test_the_progress_total_is_the_tables_steps(session_dir: Path) -> None:
+    from pipeline.session import load_session
+
+    session = load_session(session_dir)
+    # static: 2 poses, triangulation, enhancement, scaling; each dynamic trial: 2 poses,
+    # triangulation, enhancement, IK, uncertainty.
+    assert planned_steps(session, 2) == 5 + 2 * 6
+
+
+@pytest.mark.parametrize(
+    ("offsets", "method", "cell"),
+    [
+        ({}, "auto", ""),
+        ({"a": 0, "b": 0}, "auto", "all 0"),
+        ({"a": 0, "b": -3, "c": 1}, "reprojection", "b -3, c +1"),
+        ({"a": 0, "b": 0}, "none", "off"),
+    ],
+)
+def test_sync_cell(offsets: dict[str, int], method: str, cell: str) -> None:
+    assert sync_cell(_report("dynamic", offsets, method)["steps"]["triangulation"]) == cell

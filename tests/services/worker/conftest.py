@@ -74,7 +74,7 @@ def runs_finished(url: str, run_ids: list[int]) -> bool:
         return all(db.get_one(Run, r).status in FINISHED for r in run_ids)
 
 
-def wait_runs(stack: Stack, run_ids: list[int], timeout_s: float = 60.0) -> None:
+def wait_runs(stack: Stack, run_ids: list[int], timeout_s: float = 180.0) -> None:
     wait_for(lambda: runs_finished(stack.url, run_ids), timeout_s, f"runs {run_ids}", stack.worker)
 
 

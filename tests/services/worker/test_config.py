@@ -140,6 +140,7 @@ def test_a_trial_is_one_chain(tmp_path: Path) -> None:
         ("markerflow.triangulation", 7),
         ("markerflow.enhancement", 7),
         ("markerflow.ik", 7),
+        ("markerflow.uncertainty", 7),
         ("markerflow.finalize", 7),
     ]
     leaves = list(_signatures(sig))
@@ -152,6 +153,7 @@ def test_a_trial_is_one_chain(tmp_path: Path) -> None:
     assert _names(alone)[3:] == [
         ("markerflow.scaling", 9),
         ("markerflow.ik", 9),
+        ("markerflow.uncertainty", 9),
         ("markerflow.finalize", 9),
     ]
 

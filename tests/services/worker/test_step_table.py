@@ -50,6 +50,7 @@ def test_task_names_queues_limits_and_moved_steps_are_the_tables() -> None:
         "enhancement": (600, 660),
         "scaling": (600, 660),
         "ik": (1800, 1860),
+        "uncertainty": (1800, 1860),
         "finalize": (60, 120),
     }
     assert STEPS_OF[TaskName.TRIANGULATION] == (
@@ -61,6 +62,7 @@ def test_task_names_queues_limits_and_moved_steps_are_the_tables() -> None:
         TaskName.ENHANCEMENT: (StepName.TRIANGULATION,),
         TaskName.SCALING: (StepName.ENHANCEMENT,),
         TaskName.IK: (StepName.ENHANCEMENT,),
+        TaskName.UNCERTAINTY: (StepName.IK,),
     }
 
 
@@ -85,9 +87,10 @@ def test_applicable_steps_are_the_tables() -> None:
         StepName.ENHANCEMENT,
     )
     assert records.applicable_steps(TrialKind.STATIC) == (*common, StepName.SCALING)
-    assert records.applicable_steps(TrialKind.DYNAMIC) == (*common, StepName.IK)
+    after_ik = (StepName.IK, StepName.UNCERTAINTY)
+    assert records.applicable_steps(TrialKind.DYNAMIC) == (*common, *after_ik)
     scaled = records.applicable_steps(TrialKind.DYNAMIC, scaled_itself=True)
-    assert scaled == (*common, StepName.SCALING, StepName.IK)
+    assert scaled == (*common, StepName.SCALING, *after_ik)
 
 
 def _names(sig) -> list[str]:
@@ -112,7 +115,8 @@ def test_an_added_step_joins_the_chain(monkeypatch, tmp_path: Path) -> None:
     dynamic = _names(run_chain(app, RunPlan(7, 1, TrialKind.DYNAMIC, ("cam0",)), "f"))
     static = _names(run_chain(app, RunPlan(8, 1, TrialKind.STATIC, ("cam0",)), "g"))
     head = ["markerflow.pose", "markerflow.triangulation", "markerflow.enhancement"]
-    assert dynamic == [*head, "markerflow.check", "markerflow.ik", "markerflow.finalize"]
+    tail = ["markerflow.ik", "markerflow.uncertainty", "markerflow.finalize"]
+    assert dynamic == [*head, "markerflow.check", *tail]
     assert static == [
         *head,
         "markerflow.check",

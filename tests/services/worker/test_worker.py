@@ -33,6 +33,7 @@ pytestmark = [
 STATIC_KINDS = {
     ArtifactKind.KEYPOINTS_2D,
     ArtifactKind.KEYPOINTS_TRC,
+    ArtifactKind.VIEWS_2D,
     ArtifactKind.MARKERS_TRC,
     ArtifactKind.SCALED_OSIM,
     ArtifactKind.REPORT_JSON,
@@ -40,6 +41,7 @@ STATIC_KINDS = {
 DYNAMIC_KINDS = (STATIC_KINDS - {ArtifactKind.SCALED_OSIM}) | {
     ArtifactKind.KINEMATICS_MOT,
     ArtifactKind.IK_ERRORS,
+    ArtifactKind.UNCERTAINTY_JSON,
 }
 # Joint angles from IK on enhanced markers of projected, re-triangulated keypoints vs the truth.
 MEAN_ROTATION_TOL_DEG = 5.0
@@ -217,7 +219,7 @@ def test_ik_without_a_processed_static_trial_fails_clearly(sqlite_stack: Stack) 
     for name in (StepName.POSE, StepName.TRIANGULATION, StepName.ENHANCEMENT):
         assert steps[name].status == StepStatus.DONE
     kinds = {r[1] for r in artifact_rows(sqlite_stack.url, run_id)}
-    assert kinds == {"keypoints_2d", "keypoints_trc", "markers_trc"}  # earlier ones kept
+    assert kinds == {"keypoints_2d", "keypoints_trc", "views_2d", "markers_trc"}  # earlier kept
 
 
 def test_a_worker_killed_mid_step_is_redelivered(sqlite_stack: Stack) -> None:

@@ -13,6 +13,7 @@ import { createPlayback } from '../trial/playback.js';
 import { qualityPanel } from '../trial/quality.js';
 import { processForm, runsPanel } from '../trial/runs.js';
 import { videosPanel } from '../trial/videos.js';
+import { trustPanel } from '../trial/trust.js';
 import { createViewer } from '../trial/viewer3d.js';
 
 const FAST_MS = 2000;
@@ -23,6 +24,7 @@ const PARSERS = {
   kinematics_mot: parseStorage,
   ik_errors: parseStorage,
   report_json: (text) => JSON.parse(text),
+  uncertainty_json: (text) => JSON.parse(text),
 };
 
 /** A run's artifacts by kind, with a signature that changes when one is added. */
@@ -108,6 +110,7 @@ export async function trialPage(ctx) {
   const downloadsBox = h('div');
   const videosBox = h('div', { id: 'videos-card' });
   const anglesBox = h('div', { id: 'angles' });
+  const trustBox = h('div', { id: 'trust-card' });
   const qualityBox = h('div', { id: 'quality' });
 
   const header = () =>
@@ -139,6 +142,7 @@ export async function trialPage(ctx) {
       trial.name,
     ),
     headerBox,
+    trustBox,
     h(
       'div',
       { class: 'trial-grid' },
@@ -184,13 +188,15 @@ export async function trialPage(ctx) {
       return;
     }
     // Comparing: `files` are run A's, `other` holds run B's kinematics.
+    const uncertainty = files.uncertainty_json;
     const panel = other
       ? anglesPanel(mot, {
           label: `run #${other.runId}`,
-          other: { mot: other.otherMot, label: `run #${other.otherId}` },
+          other: { mot: other.otherMot, label: `run #${other.otherId}`, uncertainty: other.otherUncertainty },
           onSeek: seek,
+          uncertainty,
         })
-      : anglesPanel(mot, { onSeek: seek });
+      : anglesPanel(mot, { onSeek: seek, uncertainty });
     cursorTargets.push({ kind: 'angles', setCursor: panel.setCursor });
     replace(
       anglesBox,
@@ -224,6 +230,7 @@ export async function trialPage(ctx) {
     }
     if (playback) drawVideos(loaded.runId, playback, times[0]);
     drawAngles(files);
+    replace(trustBox, trial.kind === 'static' ? null : card('How far to trust this run', trustPanel(files.uncertainty_json)));
     const quality = qualityPanel(files.report_json, files.ik_errors, { onSeek: seek });
     cursorTargets.push({ kind: 'quality', setCursor: quality.setCursor });
     replace(qualityBox, quality.el);
@@ -310,7 +317,12 @@ export async function trialPage(ctx) {
       return;
     }
     comparing = [a, b];
-    drawAngles(fa.files, { runId: a, otherId: b, otherMot: fb.files.kinematics_mot });
+    drawAngles(fa.files, {
+      runId: a,
+      otherId: b,
+      otherMot: fb.files.kinematics_mot,
+      otherUncertainty: fb.files.uncertainty_json,
+    });
     drawRuns();
     if (scroll) anglesBox.scrollIntoView({ block: 'start' });
   }

@@ -5,6 +5,7 @@ import { formatNumber, h, table } from '../dom.js';
 import { GROUPS, groupOf, movingColumns, plotLayout, unitOf } from './dofs.js';
 import { interpolate } from './opensim-files.js';
 import { linePlot } from './plots.js';
+import { dofBadge, dofInterval, sigmaBand, withinIntervals } from './trust.js';
 
 const SIDE_COLORS = { r: '#c0392b', l: '#1f5fbf', null: '#23395d' };
 const RUN_B_COLORS = { r: '#e59a8f', l: '#86a8e0', null: '#8a94a6' };
@@ -41,7 +42,7 @@ export function compareRuns(a, b) {
     .sort((x, y) => order(x.column) - order(y.column));
 }
 
-function series(storage, columns, colors, run, dashed) {
+function series(storage, columns, colors, run, dashed, unc = null) {
   return columns
     .filter(({ column }) => column in storage.data)
     .map(({ column, side }) => ({
@@ -50,6 +51,7 @@ function series(storage, columns, colors, run, dashed) {
       y: storage.data[column],
       color: colors[side],
       dashed,
+      band: sigmaBand(unc, column, storage.time),
     }));
 }
 
@@ -57,7 +59,7 @@ function series(storage, columns, colors, run, dashed) {
  * The joint-angles panel for `mot` (parsed .mot); with `other` ({mot, label}) both runs are
  * overlaid. Returns {el, setCursor(t)}. `onSeek(t)` moves the playback.
  */
-export function anglesPanel(mot, { label = '', other = null, onSeek = null } = {}) {
+export function anglesPanel(mot, { label = '', other = null, onSeek = null, uncertainty = null } = {}) {
   const plots = [];
   const layout = plotLayout(mot, { alsoShow: other ? movingColumns(other.mot) : null });
   const hidden = mot.columns.length - layout.reduce((n, g) => n + g.plots.reduce((m, p) => m + p.columns.length, 0), 0);
@@ -71,8 +73,10 @@ export function anglesPanel(mot, { label = '', other = null, onSeek = null } = {
         'div',
         { class: 'plot-grid' },
         groupPlots.map((p) => {
-          const traces = series(mot, p.columns, SIDE_COLORS, other ? label : null, false);
-          if (other) traces.push(...series(other.mot, p.columns, RUN_B_COLORS, other.label, true));
+          const traces = series(mot, p.columns, SIDE_COLORS, other ? label : null, false, uncertainty);
+          if (other) {
+            traces.push(...series(other.mot, p.columns, RUN_B_COLORS, other.label, true, other.uncertainty));
+          }
           let title = p.title;
           if (diffs) {
             const rms = p.columns.map(({ column, side }) =>
@@ -81,6 +85,8 @@ export function anglesPanel(mot, { label = '', other = null, onSeek = null } = {
             title = `${p.title} — RMS Δ ${rms.join(', ')}`;
           }
           const plot = linePlot({ title, unit: p.unit, series: traces, onSeek, testId: p.base });
+          const badges = p.columns.map(({ column, side }) => dofBadge(uncertainty, column, side)).filter(Boolean);
+          if (badges.length) plot.el.querySelector('figcaption').append(' ', ...badges);
           plots.push(plot);
           return plot.el;
         }),
@@ -98,6 +104,7 @@ export function anglesPanel(mot, { label = '', other = null, onSeek = null } = {
         [...diffs.values()].filter((d) => plotted.has(d.column)),
         label,
         other.label,
+        [uncertainty, other.uncertainty],
       )
     : null;
   return {
@@ -108,7 +115,18 @@ export function anglesPanel(mot, { label = '', other = null, onSeek = null } = {
   };
 }
 
-function rmsTable(diffs, labelA, labelB) {
+/** Whether a difference lies inside both runs' intervals: then the runs do not differ. */
+function verdict(d, [a, b]) {
+  const inside = withinIntervals(d.rms, dofInterval(a, d.column), dofInterval(b, d.column));
+  if (inside === null) return h('td', { class: 'muted', dataset: { role: 'verdict' } }, '—');
+  return h(
+    'td',
+    { dataset: { role: 'verdict', within: String(inside) } },
+    inside ? 'within intervals: not different' : 'beyond intervals',
+  );
+}
+
+function rmsTable(diffs, labelA, labelB, uncertainties = [null, null]) {
   const rows = diffs
     .filter((d) => d.n > 0)
     .map((d) =>
@@ -119,12 +137,13 @@ function rmsTable(diffs, labelA, labelB) {
         h('td', {}, GROUPS.find((g) => g.id === d.group).title),
         h('td', { class: 'num', dataset: { role: 'rms' } }, `${formatNumber(d.rms, 2)} ${d.unit}`),
         h('td', { class: 'num' }, `${formatNumber(d.max, 2)} ${d.unit}`),
+        verdict(d, uncertainties),
       ),
     );
   return h(
     'details',
     { class: 'rms', open: true, id: 'rms-table' },
     h('summary', {}, `RMS difference per DOF: ${labelB} − ${labelA} (over the frames both cover)`),
-    table(['DOF', 'Group', 'RMS Δ', 'Max |Δ|'], rows, { class: 'list compact' }),
+    table(['DOF', 'Group', 'RMS Δ', 'Max |Δ|', 'Stated intervals'], rows, { class: 'list compact' }),
   );
 }

@@ -12,11 +12,12 @@ function extent(series) {
   let hi = -Infinity;
   let t0 = Infinity;
   let t1 = -Infinity;
-  for (const { t, y } of series) {
+  for (const { t, y, band } of series) {
     for (let i = 0; i < y.length; i += 1) {
       if (!Number.isFinite(y[i])) continue;
-      lo = Math.min(lo, y[i]);
-      hi = Math.max(hi, y[i]);
+      const b = band && Number.isFinite(band[i]) ? band[i] : 0;
+      lo = Math.min(lo, y[i] - b);
+      hi = Math.max(hi, y[i] + b);
       t0 = Math.min(t0, t[i]);
       t1 = Math.max(t1, t[i]);
     }
@@ -45,13 +46,32 @@ function tracePath(t, y, x, yOf) {
   return d;
 }
 
+/** An SVG path of the band y ± band around one trace: one closed shape per finite run. */
+export function bandPath(t, y, band, x, yOf) {
+  let d = '';
+  let i = 0;
+  while (i < y.length) {
+    while (i < y.length && !(Number.isFinite(y[i]) && Number.isFinite(band[i]))) i += 1;
+    const start = i;
+    while (i < y.length && Number.isFinite(y[i]) && Number.isFinite(band[i])) i += 1;
+    if (i - start < 2) continue;
+    for (let j = start; j < i; j += 1) {
+      d += `${j === start ? 'M' : 'L'}${x(t[j]).toFixed(1)},${yOf(y[j] + band[j]).toFixed(1)}`;
+    }
+    for (let j = i - 1; j >= start; j -= 1) d += `L${x(t[j]).toFixed(1)},${yOf(y[j] - band[j]).toFixed(1)}`;
+    d += 'Z';
+  }
+  return d;
+}
+
 function tick(value) {
   const a = Math.abs(value);
   return a >= 100 ? value.toFixed(0) : a >= 1 ? value.toFixed(1) : value.toFixed(2);
 }
 
 /**
- * series: [{label, t: Float64Array, y: Float64Array, color, dashed}]. Returns {el, setCursor(t)}.
+ * series: [{label, t: Float64Array, y: Float64Array, color, dashed, band}], `band` (optional):
+ * the stated 1-sigma per sample, drawn shaded around the trace. Returns {el, setCursor(t)}.
  * `onSeek(t)` is called with the time under the pointer.
  */
 export function linePlot({ title, unit, series, onSeek = null, testId = null }) {
@@ -84,6 +104,11 @@ export function linePlot({ title, unit, series, onSeek = null, testId = null }) 
     s('text', { x: PAD.left, y: H - 6, class: 'axis-label' }, `${box.t0.toFixed(2)} s`),
     s('text', { x: W - PAD.right, y: H - 6, 'text-anchor': 'end', class: 'axis-label' }, `${box.t1.toFixed(2)} s`),
     s('text', { x: PAD.left + innerW / 2, y: H - 6, 'text-anchor': 'middle', class: 'axis-label' }, 'time (s)'),
+    series
+      .filter((ser) => ser.band)
+      .map((ser) =>
+        s('path', { d: bandPath(ser.t, ser.y, ser.band, x, yOf), class: 'band', fill: ser.color, dataset: { label: ser.label } }),
+      ),
     series.map((ser) =>
       s('path', {
         d: tracePath(ser.t, ser.y, x, yOf),

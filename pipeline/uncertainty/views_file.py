@@ -1,0 +1,42 @@
+"""The views the triangulation step triangulated, kept for the uncertainty step to re-solve.
+
+Light on purpose: the triangulation step writes it, the step table names it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import PipelineError
+from pipeline.io.atomic import atomic_path
+
+VIEWS_FILE = "triangulation_views.npz"
+RESULT_FILE = "uncertainty.json"
+
+
+def save_views(
+    path: Path, views: np.ndarray, cameras: list[str], fps: float, threshold_px: float
+) -> Path:
+    """``(C, T, K, 3)`` views (left/right fixed, down-weighted as triangulated) of ``cameras``
+    and the rejection threshold they were triangulated with."""
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        np.savez(fh, views=views, cameras=np.array(cameras), fps=fps, threshold_px=threshold_px)
+    return path
+
+
+def load_views(path: Path) -> tuple[np.ndarray, list[str], float, float]:
+    """(views, cameras, fps, threshold_px) as :func:`save_views` wrote them."""
+    if not path.is_file():
+        raise PipelineError(
+            f"{path.name} is missing: the trial was triangulated by an older markerflow; "
+            "process it again, or set uncertainty.mode to 'off'"
+        )
+    with np.load(path) as doc:
+        return (
+            doc["views"],
+            [str(c) for c in doc["cameras"]],
+            float(doc["fps"]),
+            float(doc["threshold_px"]),
+        )
