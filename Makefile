@@ -33,11 +33,12 @@ $(WEB)/node_modules/.package-lock.json: $(WEB)/package-lock.json
 $(DASHBOARD): $(WEB)/node_modules/.package-lock.json $(shell find $(WEB)/src $(WEB)/index.html $(WEB)/styles.css $(WEB)/build.mjs -type f 2>/dev/null)
 	cd $(WEB) && npm run build
 
-# The main job end to end: the embedded service (API + a queued worker), a synthetic
-# two-camera session uploaded over REST, processed, and compared with its truth.
-# `make demo KEEP=1` keeps the server (and the dashboard) up until Ctrl-C.
+# The main job end to end on the embedded service (API + a queued worker), over REST: first
+# the real Pose2Sim sample (four videos, installed by setup) with the real pose model, then a
+# synthetic two-camera session compared with its truth; last the dashboard's URL and a token.
+# `make demo KEEP=1` keeps the server (and the dashboard) up until Ctrl-C; PORT=N moves it.
 demo: setup
-	$(BIN)/markerflow demo --service $(if $(KEEP),--keep,)
+	$(BIN)/markerflow demo --service $(if $(KEEP),--keep,) $(if $(PORT),--port $(PORT),)
 
 lint: $(INSTALLED)
 	$(BIN)/ruff check .

@@ -54,7 +54,7 @@ services:
 
   api:
     <<: *markerflow
-    # Two processes: one is bound to a core by the GIL (see README, Concurrency).
+    # Two processes: one is bound to a core by the GIL (see docs/service.md, Concurrency).
     # No proxy is trusted for X-Forwarded-For (uvicorn trusts 127.0.0.1 by default): behind
     # one, name its address here so the rate limit counts each client's own address.
     command: ["uvicorn", "--factory", "services.composition:create_production_app",

@@ -15,7 +15,8 @@ every core, over that IK), ``ik_speedup_2_vs_1_cores`` and, when a Pose2Sim 0.10
 given (``--pose2sim-python``), Pose2Sim's triangulation, filtering, marker augmentation and
 kinematics on the same keypoints (benchmarks.pose2sim_run), ``pose2sim_seconds`` and
 ``speedup_vs_pose2sim`` (markerflow's triangulation + enhancement + scaling + IK, the same
-stages). Also the CLI's start-up and OpenSim's model loading, the fixed costs of ``process``.
+stages). Also the CLI's start-up per command (benchmarks.cli_startup) and OpenSim's model
+loading, the fixed costs of ``process``.
 
 Timings share the machine with whatever else runs: ratios from one run are side by side, but
 on a loaded machine the IK speed-up is bounded by the cores actually free. ``load_avg`` hints
@@ -34,8 +35,6 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -43,6 +42,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from benchmarks.cli_startup import cli_startup
 from benchmarks.parallel_capacity import parallel_cpu, parallel_ik_throughput, start_pool
 from pipeline.config import PoseChoice, RunConfig
 from pipeline.errors import StaticTrialError
@@ -59,6 +59,7 @@ from pipeline.process import (
 )
 from pipeline.session import Session, load_session
 from pipeline.stage_configs import SyncConfig
+from pipeline.uncertainty.step import step_uncertainty
 
 Progress = Callable[[str], None]
 
@@ -200,6 +201,11 @@ def markerflow_once(
     one, many = solved[1], solved[ik_workers]
     seconds["ik_1_core"] = statistics.median(runs[1])
     seconds["ik_n_cores"] = statistics.median(runs[ik_workers])
+    # The uncertainty step at its default, on the N-core IK's result (as `process` runs it).
+    shutil.copyfile(many.result.mot_path, trial_dir(out, dynamic) / "kinematics.mot")
+    unc, seconds["uncertainty"] = _timed(
+        lambda: step_uncertainty(session, dynamic, out, config, model)
+    )
     # Sync alone, side by side: today's full lag scan against the default lag search (the
     # triangulation step again, on the same 2D keypoints; its outputs are not read after).
     for method in ("reprojection", "auto"):
@@ -214,21 +220,13 @@ def markerflow_once(
         "parallel_cpu": parallel,
         "parallel_ik_throughput": throughput,
         "ik_pair_speedups": [a / b for a, b in zip(runs[1], runs[ik_workers], strict=True)],
+        "uncertainty_ik_frames": [unc["ik_frames"], unc["ik_frames_of_trial"]],
         "chunks": len(many.spans) or 1,
         "stitch_max_deg": many.stitch_max_deg,
         "ik_max_diff_deg": float(
             abs(one.result.coordinates.values - many.result.coordinates.values).max()
         ),
     }
-
-
-def _cli_startup_s() -> float:
-    """Wall time of importing the CLI in a fresh interpreter (every `markerflow` run pays it)."""
-    code = "import services.cli.main"
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], check=True, env=env, capture_output=True)
-    return time.perf_counter() - t0
 
 
 def _median(rows: list[dict[str, float]]) -> dict[str, float]:
@@ -279,7 +277,7 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
                 say(f"repeat {i + 1}/{config.repeats}: Pose2Sim")
                 p2s_rows.append(run_pose2sim(config.pose2sim_python, p2s_project))
         say("fixed costs: CLI start-up")
-        startup = _cli_startup_s()
+        startup = cli_startup(root)
         s = _median(mf_rows)
         post_pose = s["triangulation"] + s["enhancement"] + s["ik_n_cores"]
         same_stages = s["triangulation"] + s["enhancement"] + s["scaling"] + s["ik_n_cores"]
@@ -298,6 +296,8 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
             "seconds": s,
             "seconds_per_repeat": mf_rows,
             "post_pose_over_ik": post_pose / s["ik_n_cores"],
+            # The uncertainty step's extra cost, against the IK it follows (goal: <= 1).
+            "uncertainty_over_ik": s["uncertainty"] / s["ik_n_cores"],
             # The same with the lag search, as for cameras that are not hardware-synced.
             "post_pose_over_ik_sync_auto": (
                 post_pose - s["triangulation"] + s["triangulation_sync_auto"]
@@ -311,6 +311,8 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
             "parallel_ik_throughput_n_vs_1": statistics.median(throughput),
             "parallel_ik_throughput_per_repeat": throughput,
             "markerflow_seconds": same_stages,
+            # Best of 5 fresh processes: `--help`, `process --help`, and `process SESSION`
+            # until its own function is entered (benchmarks.cli_startup).
             "cli_startup_s": startup,
             "ik_pool_start_s": pool_start,
             "details": details,
@@ -354,9 +356,13 @@ def summary(result: dict[str, Any]) -> str:
         f"{result['parallel_ik_throughput_n_vs_1']:.2f}x one's IK work), median of "
         f"{len(result['ik_speedup_per_pair'])} side-by-side pairs: "
         + ", ".join(f"{x:.2f}" for x in result["ik_speedup_per_pair"]),
+        f"uncertainty step: {s['uncertainty']:.2f} s, {result['uncertainty_over_ik']:.2f}x "
+        "the IK it follows (its re-solves' IK frames against the trial's: "
+        f"{result['details'][0]['uncertainty_ik_frames']})",
         "markerflow (triangulation + enhancement + scaling + IK): "
         f"{result['markerflow_seconds']:.2f} s",
-        f"CLI start-up: {result['cli_startup_s']:.2f} s",
+        "CLI start-up (best of 5): "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in result["cli_startup_s"].items()),
         "sync (triangulation step), full lag scan vs default lag search: "
         + " vs ".join(f"{v:.2f} s" for v in result["sync_seconds_full_vs_new"]),
     ]

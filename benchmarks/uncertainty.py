@@ -39,6 +39,7 @@ from pipeline.uncertainty.intervals import (
     calibration_from_dict,
     rig_class,
 )
+from pipeline.uncertainty.step import step_uncertainty
 
 CONDITIONS = ("clean", "noisy", "moved", "swapped")
 #: The issue's targets: coverage of the 95% bound and of 1-sigma, and the mean bound's size.
@@ -46,6 +47,8 @@ TARGET_95 = (0.85, 0.99)
 TARGET_68 = (0.55, 0.80)
 MAX_BOUND_OVER_RMSE = 2.5
 Progress = Callable[[str], None]
+#: Fitting seeds start here past the evaluation seeds (never the same sessions).
+FIT_SEED_OFFSET = 1000
 
 
 @dataclass(frozen=True)
@@ -76,21 +79,31 @@ def faults(condition: str, n_cameras: int) -> tuple[Faults, float]:
 def run_case(
     root: Path, n_cameras: int, condition: str, motion: str, seed: int, config: RunConfig
 ) -> list[dict[str, Any]]:
-    """One session processed: a row per DOF with its true RMSE and stated interval."""
-    fault, noise_px = faults(condition, n_cameras)
-    write_fault_session(
-        root,
-        fault,
-        seed=seed,
-        n_cameras=n_cameras,
-        motions=(motion,),
-        duration_s=2.0,
-        static_frames=150,
-        noise_px=noise_px,
-        sync="none",
-    )
-    reports = process_session(load_session(root), root / "out", config)
-    report = reports[motion]
+    """One session processed, a row per DOF with its true RMSE and stated interval. When
+    ``root`` holds the session processed already (a workdir kept from an earlier run), only
+    the uncertainty step runs again, on its kinematics: the step is what is measured."""
+    done = root / "out" / motion / "report.json"
+    if done.is_file() and (root / "session.json").is_file():
+        report = json.loads(done.read_text())
+        if report["status"] == "done":
+            session = load_session(root)
+            trial = next(t for t in session.trials if t.name == motion)
+            step = step_uncertainty(session, trial, root / "out", config)
+            report["steps"]["uncertainty"] = step
+    else:
+        fault, noise_px = faults(condition, n_cameras)
+        write_fault_session(
+            root,
+            fault,
+            seed=seed,
+            n_cameras=n_cameras,
+            motions=(motion,),
+            duration_s=2.0,
+            static_frames=150,
+            noise_px=noise_px,
+            sync="none",
+        )
+        report = process_session(load_session(root), root / "out", config)[motion]
     if report["status"] != "done":
         return [{"case": f"{n_cameras} {condition} {motion} {seed}", "error": report["error"]}]
     truth = synthesize_trial(motion, seed, duration_s=2.0).coordinates
@@ -223,7 +236,7 @@ def run(
 ) -> dict[str, Any]:
     """Evaluate (after refitting into ``refit`` when given) and return the JSON-ready result."""
     eval_seeds = [config.seed + i for i in range(config.seeds)]
-    fit_seeds = [config.seed + 1000 + i for i in range(config.fit_seeds)]
+    fit_seeds = [config.seed + FIT_SEED_OFFSET + i for i in range(config.fit_seeds)]
     result: dict[str, Any] = {
         "config": {
             "cameras": list(config.cameras),

@@ -194,7 +194,7 @@ def load_session(session_dir: Path | str) -> Session:
     root = Path(session_dir).resolve()
     path = root / "session.json"
     if not path.is_file():
-        raise SessionError(path, ["session.json not found; see the README for the layout"])
+        raise SessionError(path, ["session.json not found; see docs/formats.md for the layout"])
     try:
         doc = json.loads(path.read_text())
     except json.JSONDecodeError as exc:

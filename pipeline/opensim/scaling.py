@@ -147,7 +147,8 @@ def scale_model(
         if cfg.match_static_pose:
             pose = run_ik(tmp_model, mean_pose, out, markerset, name=pose_name).coordinates
             posed = out / f"generic_posed_{markerset}.osim"
-            set_default_pose(load_model(files.model), pose).printToXML(str(posed))
+            with opensim_log(log_path, cfg.opensim_log_level, append=True):  # else on stdout
+                set_default_pose(load_model(files.model), pose).printToXML(str(posed))
             dropped, factors, implied = scale(posed, append=True)
             check_scale_factors(factors, height_m, implied, cfg)
     except PipelineError:

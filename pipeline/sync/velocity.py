@@ -46,7 +46,8 @@ class SyncResult:
     #: Per camera, how the offset was decided: "reference" (camera 0), "observed" (a clear
     #: minimum), "still" (no lag fits better: the subject stood still, offset 0), "short"
     #: (too few frames to compare lags, offset 0), "unseen" (too few keypoints seen by both
-    #: views, offset 0) or "assumed" (sync "none").
+    #: views, offset 0), "assumed" (sync "none") or "ambiguous" (``auto``: the best lag found,
+    #: but a rival lag within ``clear_margin`` of it; ``peak_margin`` says how close).
     status: tuple[str, ...] = ()
     #: Per camera, how many lags were triangulated on the full frame sample.
     lags_evaluated: tuple[int, ...] = ()

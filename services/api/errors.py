@@ -4,7 +4,7 @@ Request validation keeps FastAPI's standard shape (`{"detail": [{"loc", "msg", .
 whose `loc` names the field, with the `input` echoed back cut short (`input_policy.echo`).
 The data layer's typed errors are mapped here, centrally. Messages are bounded too, and
 what they quote of the request (a name, an email, a camera) is cut to
-`input_policy.ECHO_CHARS` characters, as the README promises. A 405 lists every method its
+`input_policy.ECHO_CHARS` characters, as docs/service.md promises. A 405 lists every method its
 path allows; an unhandled exception is logged and answers a plain 500.
 """
 

@@ -124,5 +124,50 @@ def consistency(
         console.print(f"wrote {json_path}")
 
 
+@bench_app.command("uncertainty")
+@friendly
+def uncertainty(
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write results here.")] = None,
+    fit: Annotated[
+        bool,
+        typer.Option(
+            "--fit",
+            help="Refit pipeline/uncertainty/calibration.json on the fitting seeds first.",
+        ),
+    ] = False,
+    seeds: Annotated[int, typer.Option(help="Evaluation seeds per case.", min=1, max=20)] = 1,
+    fit_seeds: Annotated[
+        int, typer.Option(help="Fitting seeds per case (with --fit).", min=1, max=20)
+    ] = 1,
+    cameras: Annotated[str, typer.Option(help="Camera counts, comma-separated.")] = "2,3,4",
+    motions: Annotated[str, typer.Option(help="Motions, comma-separated.")] = "walk,squat",
+    workdir: Annotated[
+        Path | None, typer.Option(help="Keep the sessions here (and reuse those it holds).")
+    ] = None,
+) -> None:
+    """Coverage of the stated per-DOF intervals on synthetic sessions with known truth."""
+    from benchmarks.uncertainty import UncertaintyBenchConfig, run, summary
+    from pipeline.io.atomic import write_json_atomic
+    from pipeline.uncertainty.intervals import CALIBRATION_PATH
+
+    config = UncertaintyBenchConfig(
+        cameras=tuple(int(c) for c in cameras.split(",") if c.strip()),
+        motions=tuple(m.strip() for m in motions.split(",") if m.strip()),
+        seeds=seeds,
+        fit_seeds=fit_seeds,
+    )
+    with console.status("bench uncertainty") as status:
+        result = run(
+            config,
+            workdir=workdir,
+            refit=CALIBRATION_PATH if fit else None,
+            progress=lambda s: status.update(f"uncertainty: {s}"),
+        )
+    console.print(summary(result), markup=False, highlight=False, soft_wrap=True)
+    if json_path:
+        write_json_atomic(json_path, result)
+        console.print(f"wrote {json_path}")
+
+
 bench_app.command("speed")(bench_speed)
 bench_app.command("real")(bench_real)

@@ -61,8 +61,9 @@ def speed(
     ] = 3,
     workdir: Annotated[Path | None, typer.Option(help="Keep the session and outputs.")] = None,
 ) -> None:
-    """Per step on the dynamic trial, post_pose_over_ik, ik_speedup_2_vs_1_cores and, with
-    --pose2sim-python, Pose2Sim 0.10.49 on the same keypoints. Without a session or
+    """Per step on the dynamic trial, post_pose_over_ik, ik_speedup_2_vs_1_cores, the CLI's
+    start-up per command (`--help`, `process --help`, `process` until its work starts) and,
+    with --pose2sim-python, Pose2Sim 0.10.49 on the same keypoints. Without a session or
     keypoints: the real Pose2Sim sample (`markerflow sample pose2sim-demo`) through the
     registered pose model, else a synthetic session."""
     from benchmarks.speed import SpeedBenchConfig, run, summary

@@ -10,13 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.enhancer import enhance
-from pipeline.io.trc import write_trc
-from pipeline.metrics import kinematic_error
-from pipeline.opensim.ik import run_ik
-from pipeline.opensim.scaling import scale_model
 from pipeline.stage_configs import DEFAULT_ENHANCER, EnhancerConfig
-from pipeline.synthetic.trials import synthesize_trial, write_trial
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
 
@@ -34,7 +28,11 @@ def demo(
     ] = False,
     seed: Annotated[int, typer.Option(help="Subject and motion seed.")] = 7,
     service: Annotated[
-        bool, typer.Option(help="Through the embedded service: REST upload, queued workers.")
+        bool,
+        typer.Option(
+            help="Through the embedded service (REST upload, queued worker): the real Pose2Sim "
+            "sample with the real pose model, then a synthetic session against its truth."
+        ),
     ] = False,
     keep: Annotated[bool, typer.Option(help="With --service: keep the server up.")] = False,
     port: Annotated[int, typer.Option(help="With --service: the API's port.")] = 8000,
@@ -73,6 +71,14 @@ def keypoints_demo(
     enhancer: Annotated[str, typer.Option(help="Registry enhancer.")] = DEFAULT_ENHANCER,
 ) -> None:
     """Synthetic subject -> 3D keypoints (with noise) -> enhanced markers -> scaled model -> IK."""
+    # OpenSim, onnxruntime and scipy: only once the command runs
+    from pipeline.enhancer import enhance
+    from pipeline.io.trc import write_trc
+    from pipeline.metrics import kinematic_error
+    from pipeline.opensim.ik import run_ik
+    from pipeline.opensim.scaling import scale_model
+    from pipeline.synthetic.trials import synthesize_trial, write_trial
+
     seconds: dict[str, float] = {}
     with step_progress() as bar:
         task = bar.add_task(STEPS[0], total=len(STEPS))

@@ -8,8 +8,6 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from pipeline.enhancer import enhance
-from pipeline.io.trc import read_trc, write_trc
 from pipeline.stage_configs import DEFAULT_ENHANCER, EnhancerConfig
 from services.cli.errors import friendly
 
@@ -26,6 +24,9 @@ def enhance_command(
     max_gap_s: Annotated[float, typer.Option(help="Interpolate keypoint gaps up to this.")] = 0.2,
 ) -> None:
     """Predict the 43 anatomical markers; the output .trc also carries the input keypoints."""
+    from pipeline.enhancer import enhance  # onnxruntime: only once the command runs
+    from pipeline.io.trc import read_trc, write_trc
+
     keypoints = read_trc(input_trc)
     result = enhance(keypoints, height, mass, EnhancerConfig(model=model, max_gap_s=max_gap_s))
     output.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,8 @@
-"""The `markerflow` command. A thin layer: parse arguments, call pipeline/, print results."""
+"""The `markerflow` command. A thin layer: parse arguments, call pipeline/, print results.
+
+Every command is one row of :data:`COMMANDS`, imported only when it runs
+(services.cli.lazy_group), so `markerflow --help` starts without OpenSim, onnxruntime or cv2.
+"""
 
 from __future__ import annotations
 
@@ -8,15 +12,78 @@ from typing import Annotated
 import typer
 
 from services.cli import errors
-from services.cli.models_cmd import models_app
+from services.cli.lazy_group import LazyCommand, LazyGroup
+
+_CLI = "services.cli"
+
+#: Name, ``module:attribute`` and short help of every command, in the order --help lists them.
+COMMANDS: tuple[LazyCommand, ...] = (
+    LazyCommand(
+        "enhance",
+        f"{_CLI}.enhance_cmd:enhance_command",
+        "Predict the 43 anatomical markers; the output .trc also carries the input keypoints.",
+    ),
+    LazyCommand(
+        "kinematics",
+        f"{_CLI}.kinematics_cmd:kinematics",
+        "Scale the OpenSim model on the static trial, then run inverse kinematics on the trial.",
+    ),
+    LazyCommand(
+        "demo",
+        f"{_CLI}.demo_cmd:demo",
+        "Synthetic two-camera videos -> pose (stub) -> sync -> DLT -> filter -> enhance -> IK.",
+    ),
+    LazyCommand(
+        "process",
+        f"{_CLI}.process_cmd:process",
+        "Pose -> sync -> triangulation -> filtering -> enhancement -> scaling -> IK, per trial.",
+    ),
+    LazyCommand(
+        "sample",
+        f"{_CLI}.sample_cmd:sample",
+        "Build a markerflow session from a real sample recording (Pose2Sim's demo).",
+    ),
+    LazyCommand(
+        "serve",
+        f"{_CLI}.serve_cmd:serve",
+        "Migrate the database, start one Celery worker, and serve the API until Ctrl-C.",
+    ),
+    LazyCommand(
+        "models", f"{_CLI}.models_cmd:models_app", "Fetch and list registry models.", "group"
+    ),
+    LazyCommand("synth", f"{__name__}:synth_app", "Synthetic ground-truth trials.", "group"),
+    LazyCommand("bench", f"{__name__}:bench_app", "Accuracy and speed benchmarks.", "group"),
+    LazyCommand(
+        "calibrate",
+        f"{_CLI}.calibrate_cmd:calibrate_app",
+        "Camera calibration: intrinsics, extrinsics, or import from other tools.",
+        "group",
+    ),
+    LazyCommand("users", f"{_CLI}.users_cmd:users_app", "Manage the API's users.", "group"),
+    LazyCommand("tokens", f"{_CLI}.users_cmd:tokens_app", "Manage API tokens.", "group"),
+    LazyCommand(
+        "batch", f"{_CLI}.batch_cmd:batch_app", "Re-run many trials with new settings.", "group"
+    ),
+    LazyCommand(
+        "train", f"{_CLI}.train_cmd:train_app", "Train markerflow's own marker enhancer.", "group"
+    ),
+    LazyCommand(
+        "mocap", f"{_CLI}.mocap_cmd:mocap_app", "Marker-based motion capture (C3D).", "group"
+    ),
+)
+
+
+class _Markerflow(LazyGroup):
+    lazy = COMMANDS
+
 
 app = typer.Typer(
+    cls=_Markerflow,
     help="markerflow: markerless motion capture, from keypoints to OpenSim kinematics.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
 )
-app.add_typer(models_app, name="models")
 
 
 @app.callback()
@@ -32,44 +99,21 @@ def main(
     )
 
 
-def _register() -> None:
-    # Imported here so each command module stays small and `models` works without OpenSim.
-    from services.cli import (
-        batch_cmd,
-        bench_cmd,
-        calibrate_cmd,
-        demo_cmd,
-        enhance_cmd,
-        kinematics_cmd,
-        mocap_cmd,
-        process_cmd,
-        sample_cmd,
-        serve_cmd,
-        synth_cmd,
-        synth_session_cmd,
-        train_cmd,
-        users_cmd,
-    )
+def synth_app() -> typer.Typer:
+    """`synth`, with `synth session` from its own module."""
+    from services.cli.synth_cmd import synth_app as group
+    from services.cli.synth_session_cmd import synth_session
 
-    synth_cmd.synth_app.command("session")(synth_session_cmd.synth_session)
-    app.add_typer(synth_cmd.synth_app, name="synth")
-    app.add_typer(bench_cmd.bench_app, name="bench")
-    app.add_typer(calibrate_cmd.calibrate_app, name="calibrate")
-    app.add_typer(users_cmd.users_app, name="users")
-    app.add_typer(users_cmd.tokens_app, name="tokens")
-    app.add_typer(batch_cmd.batch_app, name="batch")
-    app.add_typer(train_cmd.train_app, name="train")
-    app.add_typer(mocap_cmd.mocap_app, name="mocap")
-    bench_cmd.bench_app.command("enhancers")(train_cmd.bench_enhancers)
-    app.command("enhance")(enhance_cmd.enhance_command)
-    app.command("kinematics")(kinematics_cmd.kinematics)
-    app.command("demo")(demo_cmd.demo)
-    app.command("process")(process_cmd.process)
-    app.command("sample")(sample_cmd.sample)
-    app.command("serve")(serve_cmd.serve)
+    if not any(c.name == "session" for c in group.registered_commands):
+        group.command("session")(synth_session)
+    return group
 
 
-try:
-    _register()
-except ImportError as exc:  # a half-built checkout still gets `models fetch`
-    logging.getLogger(__name__).debug("optional commands unavailable: %s", exc)
+def bench_app() -> typer.Typer:
+    """`bench`, with `bench enhancers` from the training commands."""
+    from services.cli.bench_cmd import bench_app as group
+    from services.cli.train_cmd import bench_enhancers
+
+    if not any(c.name == "enhancers" for c in group.registered_commands):
+        group.command("enhancers")(bench_enhancers)
+    return group

@@ -10,9 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from models.registry import load_registry
-from pipeline.pose.conversions import needs_conversion
 from services.cli.errors import friendly
-from services.cli.model_fetch import fetch_all
 from services.cli.pose_cmd import add_detector, add_pose
 
 models_app = typer.Typer(help="Fetch and list registry models.", no_args_is_help=True)
@@ -45,6 +43,8 @@ def fetch(
     force: Annotated[bool, typer.Option(help="Re-install even if the files verify.")] = False,
 ) -> None:
     """Download the registry's third-party files, check every sha256, and install them."""
+    from services.cli.model_fetch import fetch_all  # the converters: only when it runs
+
     registry = load_registry()
     archives = [*(wheel or []), *(tarball or [])]
     done = fetch_all(
@@ -66,6 +66,8 @@ def list_models(
     verify: Annotated[bool, typer.Option(help="Check every file's sha256.")] = True,
 ) -> None:
     """Show the registry and what is installed."""
+    from pipeline.pose.conversions import needs_conversion  # loads onnxruntime
+
     table = Table("name", "version", "kind", "status", "location", "license")
     for m in load_registry().models:
         if not m.requested():

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
+from rich import box
 from rich.console import Console
 from rich.table import Table
 
 from pipeline.config import RunConfig, default_of, help_text
 from pipeline.parallel import default_workers
-from pipeline.process import process_session
-from pipeline.session import load_session
 from pipeline.stage_configs import SyncMethod
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
@@ -44,8 +43,14 @@ def process(
     ik_workers: Annotated[
         int, typer.Option(min=1, help="Processes for IK and for trials side by side.")
     ] = default_workers(),
+    refine_calibration: Annotated[
+        str, typer.Option(help=help_text("calibration.refine"))
+    ] = default_of("calibration.refine"),
 ) -> None:
     """Pose -> sync -> triangulation -> filtering -> enhancement -> scaling -> IK, per trial."""
+    from pipeline.process import process_session  # heavy: only when it runs
+    from pipeline.session import load_session
+
     session = load_session(session_dir)
     out = output or session.root / "output"
     doc = {
@@ -54,45 +59,104 @@ def process(
         "sync": {"method": session.sync_method(sync)},
         "filter": {"cutoff_hz": cutoff_hz},
         "enhancer": {"model": enhancer},
+        "calibration": {"refine": refine_calibration},
     }
     config = replace(RunConfig.from_dict(doc), ik_workers=ik_workers)
     n_cams = len(config.selection.cameras or session.camera_names)
-    steps_per_trial = n_cams + 3
+    total = planned_steps(session, n_cams)
     with step_progress() as bar:
-        task = bar.add_task("process", total=steps_per_trial * len(session.trials))
+        task = bar.add_task("process", total=total)
 
         def advance(trial: str, step: str) -> None:
             bar.update(task, description=f"{trial}: {step}")
             bar.advance(task)
 
         reports = process_session(session, out, config, progress=advance)
-        bar.update(task, completed=steps_per_trial * len(session.trials), description="process")
-    table = Table(
-        "trial", "kind", "status", "frames", "sync offsets", "reproj px", "IK RMS mm", "seconds"
-    )
-    for name, r in reports.items():
-        tri = r["steps"].get("triangulation", {})
-        ik = r["steps"].get("ik", {})
-        offsets = ", ".join(f"{c} {v['offset_frames']:+d}" for c, v in tri.get("sync", {}).items())
-        reproj = tri.get("reprojection_px", {}).get("mean")
-        status = r["status"] if r["status"] == "done" else f"failed at {r['failed_step']}"
-        table.add_row(
-            name,
-            r["kind"],
-            status,
-            str(tri.get("frames", "")),
-            offsets,
-            f"{reproj:.2f}" if reproj is not None else "",
-            f"{ik['marker_rms_mm']['mean']:.1f}" if ik else "",
-            f"{sum(r['seconds'].values()):.1f}",
-        )
-    console.print(table)
+        bar.update(task, completed=total, description="process")
+    console.print(summary_table(reports))
     for name, r in reports.items():
         if r["status"] != "done":
-            console.print(f"[red]{name}[/]: {r['error_type']}: {r['error']}", soft_wrap=True)
+            console.print(
+                f"[red]{name}[/] failed at {r['failed_step']}: {r['error_type']}: {r['error']}",
+                soft_wrap=True,
+            )
+        for flag in r["steps"].get("uncertainty", {}).get("flags", []):
+            console.print(f"[yellow]{name}[/] flagged: {flag['message']}", soft_wrap=True)
     console.print(
         f"results in {out}/ (per trial: keypoints.trc, markers.trc, kinematics.mot, "
         f"report.json; scaled model in {out}/model/)"
     )
     if any(r["status"] != "done" for r in reports.values()):
         raise typer.Exit(code=1)
+
+
+def planned_steps(session: Any, n_cameras: int) -> int:
+    """How many steps `process_session` reports for the session (pipeline.steps' table: a
+    per-camera step once per camera; with no static trial, the once-per-session steps once)."""
+    from pipeline.steps import role, steps_for
+
+    self_scaling = session.static_trial is None
+    per_trial = [
+        step
+        for trial in session.trials
+        for step in steps_for(role(trial.kind, self_scaling))
+        if not (self_scaling and step.per_session)
+    ]
+    once = {s.name for s in steps_for("self_scaling") if s.per_session} if self_scaling else set()
+    return sum(n_cameras if s.per_camera else 1 for s in per_trial) + len(once)
+
+
+def sync_cell(triangulation: dict[str, Any]) -> str:
+    """The sync offsets as one short cell: only the cameras moved, e.g. ``cam03 +2``."""
+    offsets = {c: v["offset_frames"] for c, v in triangulation.get("sync", {}).items()}
+    if not offsets:
+        return ""
+    if triangulation.get("sync_method") == "none":
+        return "off"  # hardware-synced: nothing was searched
+    moved = [f"{c} {o:+d}" for c, o in offsets.items() if o]
+    return ", ".join(moved) or "all 0"
+
+
+def trust_cell(uncertainty: dict[str, Any]) -> str:
+    """The trial's mean stated 1-sigma over its DOFs, ``!`` after it when a flag was raised
+    (the flags are printed after the table)."""
+    dofs = uncertainty.get("dofs") or {}
+    if not dofs:
+        return ""
+    mean = sum(v["sigma_deg"] for v in dofs.values()) / len(dofs)
+    return f"{mean:.1f}{'!' if uncertainty.get('flagged') else ''}"
+
+
+def summary_table(reports: dict[str, dict[str, Any]]) -> Table:
+    """One row per trial, short enough for an 80-column terminal: no vertical rules, and
+    only the trial name and the sync cell may wrap (a failed trial's step and error are
+    printed after the table)."""
+    headers = ("trial", "kind", "status", "frames", "sync", "reproj px", "IK mm", "±1σ°", "s")
+    rows = []
+    for name, r in reports.items():
+        tri = r["steps"].get("triangulation", {})
+        ik = r["steps"].get("ik", {})
+        reproj = tri.get("reprojection_px", {}).get("mean")
+        rows.append(
+            (
+                name,
+                r["kind"],
+                r["status"],
+                str(tri.get("frames", "")),
+                sync_cell(tri),
+                f"{reproj:.2f}" if reproj is not None else "",
+                f"{ik['marker_rms_mm']['mean']:.1f}" if ik else "",
+                trust_cell(r["steps"].get("uncertainty", {})),
+                f"{sum(r['seconds'].values()):.1f}",
+            )
+        )
+    table = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
+    for i, header in enumerate(headers):
+        widest = max([len(row[i]) for row in rows] + [len(w) for w in header.split()])
+        if header in ("trial", "sync"):  # shrink these first; a long name folds, not cut
+            table.add_column(header, overflow="fold", min_width=min(widest, 12))
+        else:
+            table.add_column(header, no_wrap=True, min_width=widest)
+    for row in rows:
+        table.add_row(*row)
+    return table

@@ -13,6 +13,13 @@ from services.cli.errors import friendly, stderr
 def serve(
     host: Annotated[str, typer.Option(help="Address the API listens on.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port the API listens on.", min=1, max=65535)] = 8000,
+    forwarded_allow_ips: Annotated[
+        str,
+        typer.Option(
+            help="Reverse proxies whose X-Forwarded-For is believed (comma-separated addresses "
+            "or networks; '*' for any). Default: none, so each client is its socket's address."
+        ),
+    ] = "",
 ) -> None:
     """Migrate the database, start one Celery worker, and serve the API until Ctrl-C.
 
@@ -28,7 +35,7 @@ def serve(
     from services.worker.embedded import EmbeddedError
 
     try:
-        run_embedded(host, port)
+        run_embedded(host, port, forwarded_allow_ips=forwarded_allow_ips)
     except EmbeddedError as exc:
         stderr.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(code=1) from None

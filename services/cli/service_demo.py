@@ -1,8 +1,11 @@
-"""`markerflow demo --service`: the whole service on this machine, fed a synthetic session.
+"""`markerflow demo --service`: the whole service on this machine, fed a real recording and
+a synthetic session.
 
-Starts `markerflow serve` (SQLite, embedded broker, stub pose detector) in ./.markerflow-demo,
-creates a user and token, uploads a rendered static + walk + squat session through the REST
-API, processes it, compares the joint angles with the ground truth, and prints where the
+Starts `markerflow serve` (SQLite, embedded broker) in ./.markerflow-demo and creates a user
+and token. First the real Pose2Sim sample (installed by `markerflow models fetch`) goes
+through the REST API and the queued worker with the real pose model, and its result is
+printed (services.cli.demo_sample); then a rendered static + walk + squat session (stub pose,
+the server's default here) is processed and compared with its ground truth. Last, where the
 results, the API docs and the dashboard are. The server stops at the end unless `keep`.
 """
 
@@ -11,16 +14,22 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
 import uuid
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
 
 import typer
 
 from services.cli.errors import stderr
+from services.cli.session_upload import process_uploaded, upload_session_folder
+from services.client import ApiResponseError, Client, RunTimeout
 
 DEMO_DIR = Path(".markerflow-demo")
 DEMO_EMAIL = "demo@markerflow.local"
@@ -88,52 +97,42 @@ def _errors(truth_dir: Path, report_path: Path, mot_path: Path) -> dict[str, flo
     return kinematic_error(truth_kinematics(truth_dir, first), read_mot(mot_path)).summary()
 
 
-def _run_flow(base_url: str, token: str, data_dir: Path) -> Path:
+def _render_synthetic(data_dir: Path) -> Path:
+    """The synthetic session's folder, rendered (it runs while the real sample is processed)."""
     from pipeline.synthetic.sessions import SessionConfig, write_session
-    from services.client import Client
 
     root = data_dir / "sessions" / time.strftime("%Y%m%d-%H%M%S")
-    stderr.print(f"writing a synthetic session ({', '.join(MOTIONS)}) to {root} ...")
     write_session(
         root, SessionConfig(motions=MOTIONS, seed=7, duration_s=3.0, resolution=(1280, 720))
     )
-    doc = json.loads((root / "session.json").read_text())
-    calibration = doc["calibration"]
-    if isinstance(calibration, str):
-        calibration = json.loads((root / calibration).read_text())
+    return root
+
+
+def _run_synthetic(api: Client, root: Path) -> tuple[int, Path]:
+    """Upload and process the rendered synthetic session; print each trial's errors against
+    its truth; (session id, the session's zip)."""
     out = root / "results"
-    with Client(base_url, token) as api:
-        subj = doc["subject"]
-        subject = api.create_subject("demo", subj["height_m"], subj["mass_kg"], sex=subj["sex"])
-        session = api.create_session(subject["id"], calibration)
-        trials: dict[int, dict[str, Any]] = {}
-        for t in doc["trials"]:
-            trial = api.create_trial(session["id"], t["name"], t["kind"])
-            for cam, rel in t["videos"].items():
-                api.upload(trial["id"], cam, root / rel)
-            trials[trial["id"]] = t
-        stderr.print(f"uploaded session {session['id']}; processing {len(trials)} trials ...")
-        queued = api.process_session(session["id"])
-        for run in queued:
-            done = api.wait_run(run["id"], timeout_s=RUN_TIMEOUT_S)
-            t = trials[done["trial_id"]]
-            if done["status"] != "done":
-                raise DemoError(
-                    f"trial {t['name']}: run {done['id']} failed: {done['error_message']}"
-                )
-            files = api.download_run(done["id"], out / t["name"])
-            if t["kind"] == "dynamic" and "kinematics_mot" in files:
-                e = _errors(
-                    root / "truth" / t["name"], files["report_json"], files["kinematics_mot"]
-                )
-                typer.echo(
-                    f"  {t['name']:<8} joint angles vs truth: mean {e['rot_mean_deg']:.1f} deg, "
-                    f"max {e['rot_max_deg']:.1f} deg; translations {e['trans_mean_mm']:.0f} mm"
-                )
-            else:
-                typer.echo(f"  {t['name']:<8} done (scaling trial)")
-        zip_path = api.download_session(session["id"], out / f"session_{session['id']}.zip")
-    return zip_path
+    uploaded = upload_session_folder(api, root, "demo")
+    stderr.print(
+        f"uploaded session {uploaded.session_id}; processing {len(uploaded.trials)} trials ..."
+    )
+    typer.echo("Synthetic two-camera session (stub pose), joint angles against the truth:")
+    for queued in process_uploaded(api, uploaded, uploaded.overrides()):
+        done = api.wait_run(queued["id"], timeout_s=RUN_TIMEOUT_S)
+        t = uploaded.trials[done["trial_id"]]
+        if done["status"] != "done":
+            raise DemoError(f"trial {t.name}: run {done['id']} failed: {done['error_message']}")
+        files = api.download_run(done["id"], out / t.name)
+        if t.kind == "dynamic" and "kinematics_mot" in files:
+            e = _errors(root / "truth" / t.name, files["report_json"], files["kinematics_mot"])
+            typer.echo(
+                f"  {t.name:<8} mean {e['rot_mean_deg']:.1f} deg, max {e['rot_max_deg']:.1f} deg; "
+                f"translations {e['trans_mean_mm']:.0f} mm"
+            )
+        else:
+            typer.echo(f"  {t.name:<8} done (scaling trial)")
+    zip_path = api.download_session(uploaded.session_id, out / f"session_{uploaded.session_id}.zip")
+    return uploaded.session_id, zip_path
 
 
 def _stop(proc: subprocess.Popen[bytes]) -> None:
@@ -146,39 +145,94 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
             proc.wait()
 
 
-def service_demo(keep: bool = False, port: int = 8000) -> None:
-    """Run the demo; with `keep`, leave the server up until Ctrl-C."""
-    from services.client import ApiResponseError, RunTimeout
+def _check_port(port: int) -> None:
+    """DemoError naming --port when something already listens there (its health check would
+    answer for ours)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind(("127.0.0.1", port))
+        except OSError:
+            raise DemoError(
+                f"port {port} is in use; stop what listens there or pick another with "
+                f"`markerflow demo --service --port N` (`make demo PORT=N`)"
+            ) from None
+
+
+@dataclass(frozen=True)
+class DemoServer:
+    base_url: str
+    token: str
+    data_dir: Path
+    proc: subprocess.Popen[bytes]
+
+    def wait(self) -> None:
+        """Until the server exits or Ctrl-C."""
+        stderr.print("the server keeps running; press Ctrl-C to stop it")
+        try:
+            while self.proc.poll() is None:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+
+
+@contextmanager
+def demo_server(data_dir: Path, port: int = 8000) -> Iterator[DemoServer]:
+    """`markerflow serve` on `port` with its data in `data_dir`, and a token for the demo
+    user; stopped on leaving."""
     from services.settings import Settings
 
-    data_dir = DEMO_DIR.resolve()
+    _check_port(port)
     data_dir.mkdir(parents=True, exist_ok=True)
-    env = _demo_env(data_dir)
     base_url = f"http://127.0.0.1:{port}"
     log_path = data_dir / "serve.log"
-    log: IO[bytes] = open(log_path, "ab")  # noqa: SIM115 (closed below)
     stderr.print(f"starting markerflow serve on {base_url} (data in {data_dir}, log {log_path})")
-    proc = subprocess.Popen(_serve_command(port), env=env, stdout=log, stderr=subprocess.STDOUT)
+    with open(log_path, "ab") as log:
+        env = _demo_env(data_dir)
+        proc = subprocess.Popen(_serve_command(port), env=env, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            _wait_healthy(base_url, proc, log_path)
+            token = _demo_token(Settings(data_dir=data_dir, environment="test").database_url)
+            yield DemoServer(base_url, token, data_dir, proc)
+        finally:
+            _stop(proc)
+
+
+def _print_where(server: DemoServer, sessions: dict[str, int], zip_path: Path) -> None:
+    from services.settings import Settings
+
+    base_url = server.base_url
+    settings = Settings(data_dir=server.data_dir, environment="test")
+    typer.echo(f"artifacts:  {settings.artifacts_dir}")
+    typer.echo(f"zip:        {zip_path}")
+    typer.echo(f"API docs:   {base_url}/docs")
+    typer.echo(f"dashboard:  {base_url}/sessions  (sign in with the token below)")
+    for label, session_id in sessions.items():
+        typer.echo(f"  {label + ':':<11}{base_url}/sessions/{session_id}")
+    typer.echo(f"token:      {server.token}")
+
+
+def service_demo(keep: bool = False, port: int = 8000) -> None:
+    """Run the demo; with `keep`, leave the server up until Ctrl-C."""
+    from services.cli.demo_sample import SampleRunError, run_sample
+
+    data_dir = DEMO_DIR.resolve()
     try:
-        _wait_healthy(base_url, proc, log_path)
-        settings = Settings(data_dir=data_dir, environment="test")
-        token = _demo_token(settings.database_url)
-        zip_path = _run_flow(base_url, token, data_dir)
-        typer.echo(f"artifacts:  {settings.artifacts_dir}")
-        typer.echo(f"zip:        {zip_path}")
-        typer.echo(f"API docs:   {base_url}/docs")
-        typer.echo(f"dashboard:  {base_url}/  (sign in with the token below)")
-        typer.echo(f"token:      {token}")
-        if keep:
-            stderr.print("the server keeps running; press Ctrl-C to stop it")
-            try:
-                while proc.poll() is None:
-                    time.sleep(0.5)
-            except KeyboardInterrupt:
-                pass
-    except (DemoError, ApiResponseError, RunTimeout) as exc:
+        _check_port(port)  # before rendering anything
+        # The synthetic session renders while the server boots (one core, mostly imports).
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            rendered = pool.submit(_render_synthetic, data_dir)
+            stderr.print(f"rendering a synthetic session ({', '.join(MOTIONS)}) meanwhile ...")
+            with (
+                demo_server(data_dir, port) as server,
+                Client(server.base_url, server.token) as api,
+            ):
+                real = run_sample(api, data_dir)
+                synthetic_id, zip_path = _run_synthetic(api, rendered.result())
+                sessions = {"real": real.session_id, "synthetic": synthetic_id}
+                _print_where(server, sessions, zip_path)
+                if keep:
+                    server.wait()
+    except (DemoError, SampleRunError, ApiResponseError, RunTimeout) as exc:
         stderr.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(code=1) from None
-    finally:
-        _stop(proc)
-        log.close()

@@ -17,7 +17,7 @@ so the dynamic trials' IK finds the static trial's scaled model. A dynamic run q
 own uses the static trial's current run's model; its IK waits while that run is still queued or
 running, and fails ("process the static trial first") when it failed or was never processed.
 
-A dynamic run in a session with no static trial scales on its own stillest window (as
+A dynamic run in a session with no static trial scales on its own standing frames (as
 `markerflow process` does, via `pipeline.opensim.scaling_source`)::
 
     chain(group(pose...), triangulation, enhancement, scaling, ik, finalize)

@@ -71,7 +71,7 @@ def applicable_steps(kind: TrialKind, scaled_itself: bool = False) -> tuple[Step
 
 def own_model_key(db: DbSession, run_id: int) -> str | None:
     """The storage key of the model this run scaled (a static run, or a dynamic run that
-    scaled on its own stillest window), if it has one."""
+    scaled on its own standing frames), if it has one."""
     return db.scalar(
         select(Artifact.storage_key).where(
             Artifact.run_id == run_id, Artifact.kind == ArtifactKind.SCALED_OSIM
@@ -376,7 +376,7 @@ def fail_queued_dependents(db: DbSession, static: Trial, run: Run) -> None:
 
 
 def _own_model(db: DbSession, store: ArtifactStore, ctx: RunContext) -> Path:
-    """The model this dynamic run scaled on its own stillest window (no static trial)."""
+    """The model this dynamic run scaled on its own standing frames (no static trial)."""
     key = own_model_key(db, ctx.run_id)
     if key is not None and store.exists(key):
         return store.path_for(key)
@@ -386,7 +386,7 @@ def _own_model(db: DbSession, store: ArtifactStore, ctx: RunContext) -> Path:
     raise PipelineError(
         f"trial {ctx.trial_name!r}: session {ctx.session_id} has no static trial and this run "
         "has no scaled model (it was queued while the session had one); process the trial "
-        "again to scale on its own stillest window, or add a static trial"
+        "again to scale on its own standing frames, or add a static trial"
     )
 
 

@@ -1,4 +1,5 @@
-"""The accuracy benchmark end to end on one short clip: real synthesis, enhancer and OpenSim."""
+"""The accuracy benchmark end to end on one short clip: real synthesis, enhancer and OpenSim,
+with and without the static trial."""
 
 import json
 from pathlib import Path
@@ -21,7 +22,18 @@ def test_one_motion_end_to_end(tmp_path: Path) -> None:
         assert walk[cond]["seconds"] > 0
         assert len(walk[cond]["per_dof_deg"]) == 18
     assert result["overall"]["true"]["rot_mean_deg"] == walk["true"]["rot_mean_deg"]
-    assert "walk" in markdown_table(result) and "Table II" in markdown_table(result)
+    # Without its static trial, the walk is scaled on its own frames, and nearly as good.
+    assert walk["no_static"]["scaled_on"]["method"] == "whole trial"
+    assert walk["no_static"]["scaled_on"]["frames"] >= 10
+    gap = result["no_static"]["motions"]["walk"]
+    assert (
+        gap["mean_delta_deg"]
+        == walk["no_static"]["rot_mean_deg"] - walk["enhanced"]["rot_mean_deg"]
+    )
+    assert gap["mean_delta_deg"] < 2.0 and gap["dof"] in walk["enhanced"]["per_dof_deg"]
+    assert result["no_static"]["met"] == gap["met"]
+    table = markdown_table(result)
+    assert "walk" in table and "Table II" in table and "Without a static trial" in table
     write_json(result, tmp_path / "r.json")
     assert json.loads((tmp_path / "r.json").read_text())["config"]["noise_mm"] == 18.0
     assert (tmp_path / "walk" / "enhanced" / "walk.mot").is_file()

@@ -100,6 +100,7 @@ def test_an_unknown_height_stays_auto_for_pose2sim() -> None:
 @pytest.mark.slow
 def test_bench_speed_runs_ik_side_by_side_on_a_synthetic_session(tmp_path: Path) -> None:
     from benchmarks.speed import SpeedBenchConfig, run, summary
+    from pipeline.stage_configs import UncertaintyConfig
 
     result = run(SpeedBenchConfig(repeats=1, ik_pairs=2, workdir=tmp_path))
     assert result["input"]["kind"] == "synthetic"
@@ -113,4 +114,9 @@ def test_bench_speed_runs_ik_side_by_side_on_a_synthetic_session(tmp_path: Path)
     detail = result["details"][0]
     assert detail["chunks"] == 2 and detail["ik_max_diff_deg"] < 0.05
     assert result["post_pose_over_ik"] > 1.0
-    assert "side-by-side pairs" in summary(result)
+    # The uncertainty step's re-solves solve the budget's share of the trial's IK frames.
+    solved, own = detail["uncertainty_ik_frames"]
+    budget = UncertaintyConfig().ik_budget * own
+    assert budget - 10 <= solved <= budget, (solved, own)
+    assert s["uncertainty"] > 0 and result["uncertainty_over_ik"] > 0
+    assert "side-by-side pairs" in summary(result) and "uncertainty step" in summary(result)

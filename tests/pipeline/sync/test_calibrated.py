@@ -5,7 +5,8 @@ import pytest
 
 from pipeline.errors import SyncError
 from pipeline.stage_configs import SyncConfig
-from pipeline.sync.calibrated import synchronize_calibrated
+from pipeline.sync.calibrated import MAX_LAGS_EVALUATED, synchronize_calibrated
+from pipeline.synthetic.motions import MOTIONS
 from pipeline.synthetic.rig import trial_offsets, virtual_rig
 from pipeline.synthetic.trials import synthesize_trial
 
@@ -29,11 +30,13 @@ def recorded(motion: str, seed: int, n_cameras: int, offsets, duration_s=3.0, no
     return out, list(rig.cameras)
 
 
+#: Every motion the synthetic world makes, and two more seeds of the fast ones.
+SESSIONS = [(motion, 1) for motion in MOTIONS] + [("squat", 2), ("run", 2)]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "motion,seed", [("walk", 1), ("squat", 2), ("static", 1), ("arm_raise", 1), ("run", 2)]
-)
-def test_auto_equals_the_full_scan(motion: str, seed: int) -> None:
+@pytest.mark.parametrize("motion,seed", SESSIONS)
+def test_auto_equals_the_full_scan_within_its_budget(motion: str, seed: int) -> None:
     offsets = trial_offsets(seed, motion, 3)
     kps, cams = recorded(motion, seed, 3, offsets)
     full = synchronize_calibrated(kps, cams, SyncConfig(method="reprojection"))
@@ -42,8 +45,21 @@ def test_auto_equals_the_full_scan(motion: str, seed: int) -> None:
     assert auto.still == full.still and auto.common_span == full.common_span
     assert auto.method == "auto" and full.method == "reprojection"
     if motion != "static":
-        assert full.offsets_frames == offsets or any(full.still)
-    assert sum(auto.lags_evaluated) <= sum(full.lags_evaluated)
+        assert full.offsets_frames == offsets or any(full.still) or "ambiguous" in auto.status
+    assert full.lags_evaluated[1:] == (121, 121)
+    assert max(auto.lags_evaluated) <= MAX_LAGS_EVALUATED
+    for a, f in zip(auto.status, full.status, strict=True):
+        assert a == f or (a == "ambiguous" and f == "observed")
+
+
+def test_a_close_rival_is_reported_ambiguous_not_scanned() -> None:
+    """Prone leg raises are slow: lags next to the best fit within 10%. The full scan found
+    the same offsets (the slow test above); auto stops at its budget and says how close."""
+    kps, cams = recorded("prone", 1, 3, trial_offsets(1, "prone", 3))
+    auto = synchronize_calibrated(kps, cams, SyncConfig(method="auto"))
+    assert auto.status == ("reference", "ambiguous", "ambiguous")
+    assert all(1.05 <= m < SyncConfig().clear_margin for m in auto.peak_margin[1:])
+    assert auto.lags_evaluated[1:] == (MAX_LAGS_EVALUATED, MAX_LAGS_EVALUATED)
 
 
 def test_auto_on_in_step_cameras_stops_near_lag_zero() -> None:

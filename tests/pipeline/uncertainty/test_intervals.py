@@ -75,7 +75,9 @@ def test_stated_intervals_follow_the_calibration() -> None:
     # knee: 1.5 * hypot(3, 2 * 1); hip (default typical 4): 1.5 * hypot(4, 2)
     assert pair["knee_angle_r"]["sigma_deg"] == pytest.approx(1.5 * np.hypot(3, 2))
     assert pair["hip_flexion_r"]["sigma_deg"] == pytest.approx(1.5 * np.hypot(4, 2))
-    assert pair["knee_angle_r"]["bound95_deg"] == pytest.approx(2 * pair["knee_angle_r"]["sigma_deg"])
+    assert pair["knee_angle_r"]["bound95_deg"] == pytest.approx(
+        2 * pair["knee_angle_r"]["sigma_deg"]
+    )
     # Three cameras and more: the rig class's constants.
     rig = intervals(s, cal, 4)
     assert rig["knee_angle_r"]["sigma_deg"] == pytest.approx(np.hypot(3, 2))

@@ -33,7 +33,7 @@ def test_models_fetch_is_idempotent() -> None:
     assert "already installed and verified" in result.output
 
 
-# The README's commands for registering models made elsewhere (RTMPose SimCC, HRNet
+# docs/models.md's commands for registering models made elsewhere (RTMPose SimCC, HRNet
 # heatmaps), run as written on tiny stand-ins with the same inputs and outputs.
 README_ADD_POSE = {
     "rtmpose-m_halpe26.onnx": (
@@ -56,9 +56,9 @@ def test_readme_add_pose_commands(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     synthetic.build_heatmap_model(
         tmp_path / "hrnet-w48_wholebody.onnx", COCO_WHOLEBODY_133, (192, 256), *args
     )
-    readme = (Path(__file__).parents[3] / "README.md").read_text()
+    readme = (Path(__file__).parents[3] / "docs" / "models.md").read_text()
     for command in README_ADD_POSE.values():
-        assert f"markerflow {command}" in readme  # the README shows exactly this
+        assert f"markerflow {command}" in readme  # the page shows exactly this
         result = CliRunner().invoke(app, shlex.split(command))
         assert result.exit_code == 0, result.output
     rtm, hrnet = get_pose_model("rtmpose-m-halpe26"), get_pose_model("hrnet-w48")

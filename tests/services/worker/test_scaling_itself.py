@@ -1,6 +1,6 @@
 """A session with no static trial through the worker: each dynamic run scales the model on
-its own stillest window (pipeline.opensim.scaling_source), and a subject with no height has it
-estimated from the keypoints."""
+its own trial (pipeline.opensim.scaling_source: the frames where it stands), and a subject
+with no height has it estimated from the keypoints."""
 
 from __future__ import annotations
 
@@ -32,6 +32,8 @@ KINDS = {
     ArtifactKind.KINEMATICS_MOT,
     ArtifactKind.IK_ERRORS,
     ArtifactKind.REPORT_JSON,
+    ArtifactKind.VIEWS_2D,
+    ArtifactKind.UNCERTAINTY_JSON,
 }
 # Looser than with a static trial: the model is scaled on 0.2 s of a moving subject.
 MEAN_ROTATION_TOL_DEG = 8.0
