@@ -24,6 +24,7 @@ from pipeline.errors import ConfigError, PipelineError
 from pipeline.parallel import default_workers
 from pipeline.stage_configs import (
     MAX_TASK_WEIGHT,
+    CalibrationConfig,
     EnhancerConfig,
     FilterConfig,
     IKConfig,
@@ -65,6 +66,7 @@ class RunConfig:
     pose: PoseChoice = field(default_factory=PoseChoice)
     selection: CameraSelection = field(default_factory=CameraSelection)
     sync: SyncConfig = field(default_factory=SyncConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     triangulation: TriangulationConfig = field(default_factory=TriangulationConfig)
     filter: FilterConfig = field(default_factory=FilterConfig)
     enhancer: EnhancerConfig = field(default_factory=EnhancerConfig)
@@ -136,6 +138,29 @@ LIMITS: dict[str, Limits] = {
         le=10,
         description="the least spread (std) of a camera's keypoint speed, in body sizes per "
         "frame summed over the keypoints, for the cameras to be synchronized",
+    ),
+    "calibration.refine": Limits(
+        description="'auto' refines the cameras' extrinsics from the subject when a camera "
+        "reprojects trigger_ratio times worse than the others; 'on' always; 'off' never"
+    ),
+    "calibration.trigger_ratio": Limits(
+        ge=1, le=100, description="how many times worse a camera's pairs must reproject"
+    ),
+    "calibration.move": Limits(
+        description="which cameras refinement may move: 'outliers' (the others hold the "
+        "world frame) or 'all'"
+    ),
+    "calibration.max_views": Limits(
+        ge=100, le=1_000_000, description="views (camera x keypoint) refined on, at most"
+    ),
+    "calibration.loss_px": Limits(
+        gt=0, le=1000, description="the robust loss's scale (px at 1920x1080)"
+    ),
+    "calibration.prior_mm": Limits(
+        gt=0, le=100_000, description="how far from its calibration a camera costs one view"
+    ),
+    "calibration.prior_deg": Limits(
+        gt=0, le=180, description="how far from its calibration a camera turned costs one view"
     ),
     "triangulation.min_confidence": Limits(ge=0, le=1),
     "triangulation.max_reproj_px": Limits(gt=0, le=10_000),

@@ -20,16 +20,17 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.calibration.refine import REFINED_CALIBRATION, refine_if_asked
+from pipeline.camera import save_cameras
 from pipeline.config import RunConfig, select_cameras
 from pipeline.enhancer import enhance
-from pipeline.errors import PipelineError, ScalingError
+from pipeline.errors import PipelineError
 from pipeline.filtering import filter_trajectories
 from pipeline.io.atomic import write_json_atomic
 from pipeline.io.trc import read_trc, write_trc
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS
 from pipeline.opensim.ik_chunks import run_ik_chunked
-from pipeline.opensim.scaling import scale_model
-from pipeline.opensim.scaling_source import scaling_sources
+from pipeline.opensim.scaling_source import scale_on_sources, scaling_sources
 from pipeline.outputs import height_path, model_dir, scaled_model_path, trial_dir
 from pipeline.parallel import process_pool, warm_up
 from pipeline.pose.keypoint_files import read_keypoints_npz
@@ -41,12 +42,14 @@ from pipeline.subject_selection import apply_selection, select_across_cameras
 from pipeline.sync.calibrated import sync_report, synchronize_calibrated
 from pipeline.sync.velocity import trim_to_common_span
 from pipeline.trajectories import MarkerTrajectories
+from pipeline.uncertainty.views_file import VIEWS_FILE, save_views
 from pipeline.view_agreement import triangulate_trial
 
 #: Versions of the algorithms, stored with every result (bump on any change of output).
 ALGORITHMS = {
     "sync": "lag-search-2",
     "triangulation": "weighted-dlt-2",  # adaptive threshold, flagged not dropped, L/R fix
+    "calibration_refinement": "extrinsics-ba-1",  # robust BA, reference + baseline fixed
     "filtering": "butterworth-zero-phase-1",
     "process": "process-2",  # scaling without a static trial, or on a short one
     "ik": "opensim-ik-1e-8-chunked-2",  # pelvis seeded, 1-frame overlap, whole turns unwrapped
@@ -69,7 +72,10 @@ def step_triangulation(
     poses = [read_keypoints_npz(tdir / "pose" / f"{c}.npz") for c in names]
     fps = poses[0].fps
     if not fps:
-        raise PipelineError(f"trial {trial.name}: the 2D keypoints carry no frame rate")
+        raise PipelineError(
+            f"trial {trial.name}: the 2D keypoints carry no frame rate; add the cameras' "
+            f'frame rate to the trial in session.json, e.g. "fps": 60 on trial {trial.name!r}'
+        )
     kps = [p.to_markerflow() for p in poses]
     cams = [next(c for c in session.cameras if c.name == n) for n in names]
     people = [tdir / "pose" / f"{c}_people.npy" for c in names]
@@ -91,8 +97,24 @@ def step_triangulation(
         kps = trim_to_common_span(kps, sync)
     stack = np.stack(kps)  # (C, T, 20, 3)
     tri_cfg = config.triangulation
+    refined = refine_if_asked(
+        stack, cams, tri_cfg.min_confidence, config.calibration, tri_cfg.views
+    )
+    cams = list(refined.cameras)  # triangulated with, and kept for the uncertainty step
+    if refined.applied:
+        save_cameras(tdir / REFINED_CALIBRATION, cams)
+    else:
+        (tdir / REFINED_CALIBRATION).unlink(missing_ok=True)  # a rerun's stale one
     tri = triangulate_trial(
         stack, cams, fps, tri_cfg.min_confidence, tri_cfg.max_reproj_px, tri_cfg.views
+    )
+    save_views(
+        tdir / VIEWS_FILE,
+        tri.views,
+        list(names),
+        fps,
+        tri.threshold_px,
+        calibration=cams if refined.applied else None,
     )
     filt = filter_trajectories(tri.points, fps, config.filter)
     traj = MarkerTrajectories.from_array(KEYPOINTS, filt.positions, fps)
@@ -105,6 +127,7 @@ def step_triangulation(
         "sync_method": sync.method,
         "sync": sync_report(names, sync),
         **tri.report,
+        "calibration_refinement": refined.report,
         "gaps": [
             {
                 "keypoint": KEYPOINTS[g.marker_index],
@@ -140,7 +163,7 @@ def step_enhancement(
 
 
 def step_scaling(session: Session, out: Path, config: RunConfig | None = None) -> dict[str, Any]:
-    """The static trial's ``markers.trc`` (none: the stillest window of the dynamic trials')
+    """The static trial's ``markers.trc`` (none: the standing frames of the dynamic trials')
     -> ``model/scaled_lstm.osim``."""
     static = session.static_trial
     sources = scaling_sources(
@@ -151,23 +174,13 @@ def step_scaling(session: Session, out: Path, config: RunConfig | None = None) -
     height_m = s.height_m
     if height_m is None:  # estimated by the first processed trial's enhancement step
         height_m = float(json.loads(height_path(out).read_text())["height_m"])
-    refused: list[str] = []
     cfg = (config or RunConfig()).scaling
-    for source in sources:  # without a static trial, the next stillest window may scale
-        window = (source.window.start_s, source.window.end_s)
-        try:
-            res = scale_model(
-                source.markers, height_m, s.mass_kg, model_dir(out), "lstm", window, cfg
-            )
-            break
-        except ScalingError as exc:
-            refused.append(f"{source.trial} {window[0]:.2f}-{window[1]:.2f} s: {exc}")
-            if source is sources[-1]:
-                raise ScalingError("; ".join(refused)) from exc
+    scaled = scale_on_sources(sources, height_m, s.mass_kg, model_dir(out), "lstm", cfg)
+    res = scaled.result
     return {
         "model_path": str(res.model_path),
-        "scaled_on": source.describe(),
-        "windows_refused": refused,
+        "scaled_on": scaled.source.describe(),
+        "windows_refused": list(scaled.refused),
         "time_range_s": list(res.time_range_s),
         "implied_height_m": res.implied_height_m,
         "scale_factors": {k: list(v) for k, v in res.scale_factors.items()},
@@ -310,8 +323,8 @@ def _scaled_on_dynamic_trials(
     progress: Progress | None,
 ) -> dict[str, dict[str, Any]]:
     """No static trial: the dynamic trials up to their markers (in order: the first one's
-    height estimate serves the rest), the once-per-session steps (scaling on the stillest of
-    them), then the rest of each (IK)."""
+    height estimate serves the rest), the once-per-session steps (scaling on the frames where
+    they stand), then the rest of each (IK)."""
     before, shared, after = split_at_session(steps_for("self_scaling"))
     reports = {
         t.name: process_trial(session, t, out, config, progress, steps=before) for t in dynamic
@@ -337,7 +350,7 @@ def process_session(
 ) -> dict[str, dict[str, Any]]:
     """The static trial first (it scales the model), then the dynamic trials, side by side
     in up to ``config.ik_workers`` processes that share those cores for their IK. With no
-    static trial: every dynamic trial up to its markers, then scaling on the stillest of them
+    static trial: every dynamic trial up to its markers, then scaling on the standing frames of them
     (its report goes into each dynamic trial's), then their IK."""
     config = config or RunConfig()
     out = Path(out)

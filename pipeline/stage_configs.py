@@ -263,11 +263,36 @@ class UncertaintyConfig:
     times with its 2D keypoints resampled from the run's own reprojection residuals, all
     through triangulation, filtering, enhancement and IK; IK only on a subset of frames, so
     that the re-solves together solve ``ik_budget`` times the trial's own IK frames. A DOF
-    whose stated 1-sigma exceeds ``poorly_observed_deg`` is flagged. ``seed``: the resampling's,
-    so a run is reproducible."""
+    whose stated 1-sigma exceeds ``poorly_observed_deg`` is named poorly observed. ``seed``: the
+    resampling's, so a run is reproducible."""
 
     mode: Literal["auto", "off"] = "auto"
     samples: int = 4
-    ik_budget: float = 1.0
+    ik_budget: float = 0.6
     poorly_observed_deg: float = 5.0
     seed: int = 0
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """Calibration refinement from the subject (pipeline.calibration.refine): ``refine`` "on"
+    bundle-adjusts the cameras' extrinsics on the trial's 2D keypoints before triangulating,
+    "auto" does so when a camera's pairs reproject ``trigger_ratio`` times worse than the
+    pairs without it (3 cameras or more), "off" never. ``move``: which cameras may move,
+    "outliers" (those; the others hold the world frame; none: all) or "all" (the best camera
+    and its baseline to the next hold it). On frames spread over the trial, at most
+    ``max_views`` views (camera x keypoint), with a soft-L1 loss of ``loss_px`` (at
+    1920x1080; scaled to the image); a camera ``prior_mm`` or ``prior_deg`` from its
+    calibration costs as much as one view ``loss_px`` off.
+    Off by default, by measurement: on the real Pose2Sim sample "auto" brings cam03's pairs
+    from 8.5 to 4.9 px, yet the camera pairs end no nearer the whole rig's result (7.76 vs
+    7.72 deg mean, disjoint pairs unchanged), and "all" moves every camera 7-9 cm and leaves
+    disjoint pairs further apart (13.9 vs 11.0 deg)."""
+
+    refine: Literal["auto", "on", "off"] = "off"
+    trigger_ratio: float = 1.5
+    move: Literal["outliers", "all"] = "outliers"
+    max_views: int = 5000
+    loss_px: float = 3.0
+    prior_mm: float = 20.0
+    prior_deg: float = 1.0

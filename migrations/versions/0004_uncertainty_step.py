@@ -1,8 +1,9 @@
 """The uncertainty step (pipeline.uncertainty): a recorded step after IK, so `run_steps.name`
 and `artifacts.step` accept "uncertainty". Runs stored before ran without it: their settings
-gain `uncertainty.mode` "off" (a retry of one must not add a step it never had), and their
-settings_hash is recomputed. `runs.trust` holds the step's summary (per-DOF intervals and
-the trust flags), served with the run.
+gain `uncertainty.mode` "off" (a retry of one must not add a step it never had) and the
+`calibration` section as they ran (no refinement), and their settings_hash is recomputed.
+`runs.trust` holds the step's summary (per-DOF intervals and the trust flags), served with
+the run.
 
 Revision ID: 0004
 Revises: 0003
@@ -28,13 +29,25 @@ depends_on: str | Sequence[str] | None = None
 BEFORE = ("pose", "sync", "triangulation", "filtering", "enhancement", "scaling", "ik")
 AFTER = (*BEFORE, "uncertainty")
 COLUMNS = (("run_steps", "name"), ("artifacts", "step"))
-#: UncertaintyConfig at this revision, off: what every earlier run did.
-OFF: dict[str, Any] = {
-    "mode": "off",
-    "samples": 4,
-    "ik_budget": 1.0,
-    "poorly_observed_deg": 5.0,
-    "seed": 0,
+#: The sections new at this revision, as every earlier run ran: UncertaintyConfig off, and
+#: CalibrationConfig (no refinement, its default).
+ADDED: dict[str, dict[str, Any]] = {
+    "uncertainty": {
+        "mode": "off",
+        "samples": 4,
+        "ik_budget": 0.6,
+        "poorly_observed_deg": 5.0,
+        "seed": 0,
+    },
+    "calibration": {
+        "refine": "off",
+        "trigger_ratio": 1.5,
+        "move": "outliers",
+        "max_views": 5000,
+        "loss_px": 3.0,
+        "prior_mm": 20.0,
+        "prior_deg": 1.0,
+    },
 }
 RUNS = sa.table(
     "runs", sa.column("id", sa.Integer), sa.column("settings", sa.JSON), sa.column("settings_hash")
@@ -62,9 +75,7 @@ def _settings(add: bool) -> None:
         if add == ("uncertainty" in settings):
             continue
         new = (
-            {**settings, "uncertainty": OFF}
-            if add
-            else {k: v for k, v in settings.items() if k != "uncertainty"}
+            {**settings, **ADDED} if add else {k: v for k, v in settings.items() if k not in ADDED}
         )
         bind.execute(
             RUNS.update().where(RUNS.c.id == row.id).values(settings=new, settings_hash=_hash(new))

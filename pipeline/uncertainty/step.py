@@ -48,7 +48,7 @@ from pipeline.uncertainty.resolves import (
     variant_markers,
     variants,
 )
-from pipeline.uncertainty.views_file import RESULT_FILE, VIEWS_FILE, load_views
+from pipeline.uncertainty.views_file import RESULT_FILE, VIEWS_FILE, load_views, view_cameras
 
 #: IK solves at least this many frames per variant, whatever the budget.
 MIN_FRAMES = 4
@@ -112,8 +112,7 @@ def step_uncertainty(
         return result
     start = time.perf_counter()
     views, names, fps, threshold = load_views(tdir / VIEWS_FILE)
-    by_name = {c.name: c for c in session.cameras}
-    cams = [by_name[n] for n in names]
+    cams = view_cameras(tdir / VIEWS_FILE, session.cameras, names)  # as triangulated
     min_conf = config.triangulation.min_confidence
     fit = reprojection_residuals(views, cams, min_conf, threshold)
     residual_px = dict(zip(names, fit.median_px().tolist(), strict=True))

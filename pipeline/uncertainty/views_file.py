@@ -5,10 +5,13 @@ Light on purpose: the triangulation step writes it, the step table names it.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from pipeline.camera import Camera, cameras_from_dict, cameras_to_dict
 from pipeline.errors import PipelineError
 from pipeline.io.atomic import atomic_path
 
@@ -17,13 +20,38 @@ RESULT_FILE = "uncertainty.json"
 
 
 def save_views(
-    path: Path, views: np.ndarray, cameras: list[str], fps: float, threshold_px: float
+    path: Path,
+    views: np.ndarray,
+    cameras: list[str],
+    fps: float,
+    threshold_px: float,
+    calibration: Sequence[Camera] | None = None,
 ) -> Path:
     """``(C, T, K, 3)`` views (left/right fixed, down-weighted as triangulated) of ``cameras``
-    and the rejection threshold they were triangulated with."""
+    and the rejection threshold they were triangulated with; ``calibration``: the cameras
+    they were triangulated with, when these are not the session's (refined from the subject)."""
+    extra = {} if calibration is None else {"calibration": json.dumps(cameras_to_dict(calibration))}
     with atomic_path(path) as tmp, tmp.open("wb") as fh:
-        np.savez(fh, views=views, cameras=np.array(cameras), fps=fps, threshold_px=threshold_px)
+        np.savez(
+            fh,
+            views=views,
+            cameras=np.array(cameras),
+            fps=fps,
+            threshold_px=threshold_px,
+            **extra,
+        )
     return path
+
+
+def view_cameras(path: Path, session_cameras: Sequence[Camera], names: list[str]) -> list[Camera]:
+    """The cameras ``names`` were triangulated with: those :func:`save_views` kept (a
+    calibration refined from the subject), else the session's."""
+    with np.load(path) as doc:
+        if "calibration" in doc.files:
+            kept = {c.name: c for c in cameras_from_dict(json.loads(str(doc["calibration"])))}
+            return [kept[n] for n in names]
+    by_name = {c.name: c for c in session_cameras}
+    return [by_name[n] for n in names]
 
 
 def load_views(path: Path) -> tuple[np.ndarray, list[str], float, float]:

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -209,6 +210,11 @@ def test_a_subject_without_a_height_survives_0002_and_blocks_its_downgrade(
         engine.dispose()
 
 
+def _as_json(value: object) -> object:
+    """A JSON column's value as a plain row gives it: text on SQLite, decoded on PostgreSQL."""
+    return json.loads(value) if isinstance(value, str) else value
+
+
 def test_flat_run_settings_become_the_whole_nested_config(empty_database_url: str) -> None:
     from dataclasses import replace
 
@@ -252,9 +258,15 @@ def test_flat_run_settings_become_the_whole_nested_config(empty_database_url: st
             assert run.settings_hash == settings_hash(run.settings)
             assert db.get_one(Batch, batch_id).settings == {"filter": {"cutoff_hz": 6}}
         downgrade(empty_database_url, "0002")
-        with Session(engine) as db:
-            run = db.get_one(Run, run_id)
-            assert run.settings == flat and run.settings_hash == settings_hash(flat)
-            assert db.get_one(Batch, batch_id).settings == {"filter_cutoff_hz": 6}
+        # Read as rows: the models describe head, with columns 0002 does not have.
+        with engine.connect() as conn:
+            stored, digest = conn.execute(
+                text("SELECT settings, settings_hash FROM runs WHERE id = :i"), {"i": run_id}
+            ).one()
+            batch = conn.execute(
+                text("SELECT settings FROM batches WHERE id = :i"), {"i": batch_id}
+            ).scalar_one()
+        assert _as_json(stored) == flat and digest == settings_hash(flat)
+        assert _as_json(batch) == {"filter_cutoff_hz": 6}
     finally:
         engine.dispose()
