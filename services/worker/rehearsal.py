@@ -84,6 +84,8 @@ def _touch_outputs(ctx: RunContext, name: TaskName, camera: str | None, _: Path 
         out.path.touch()
     if name == TaskName.ENHANCEMENT:  # run_step records the enhancer the step names
         return {"model": DEFAULT_ENHANCER, "version": "rehearsal"}
+    if name == TaskName.UNCERTAINTY:  # and the trust the step states: none, as when off
+        return {"mode": "off"}
     return {}
 
 

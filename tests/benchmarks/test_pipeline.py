@@ -13,7 +13,14 @@ def test_video_session_end_to_end(tmp_path: Path) -> None:
     assert any(v["true_offset_frames"] != 0 for v in result["sync"].values())
     assert result["keypoints_3d_rmse_mm"] < 10.0
     assert result["kinematics"]["rot_mean_deg"] < 8.0
-    assert set(result["steps"]) == {"pose", "triangulation", "enhancement", "scaling", "ik"}
+    assert set(result["steps"]) == {
+        "pose",
+        "triangulation",
+        "enhancement",
+        "scaling",
+        "ik",
+        "uncertainty",
+    }
     assert all(v["seconds"] > 0 and v["fps"] > 0 for v in result["steps"].values())
     assert "sync squat:cam1" in summary(result)
     assert (tmp_path / "session" / "output" / "squat" / "kinematics.mot").is_file()

@@ -97,6 +97,7 @@ def test_upload_process_review_compare_download(
     # 5) scrub: the frame counter and the cursor move
     counter = page.locator("#frame-counter")
     assert counter.inner_text().startswith("Frame 1 /")
+    page.locator("#scrub").scroll_into_view_if_needed()  # below the trust card at 1280x800
     box = page.locator("#scrub").bounding_box()
     page.mouse.click(box["x"] + box["width"] * 0.7, box["y"] + box["height"] / 2)
     frame_after_scrub = counter.inner_text()

@@ -32,7 +32,7 @@ def test_a_12_frame_static_trial_scales_the_model(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_no_static_trial_scales_on_the_stillest_dynamic_window(tmp_path: Path) -> None:
+def test_no_static_trial_scales_on_the_dynamic_trials_standing_frames(tmp_path: Path) -> None:
     root = write_fault_session(tmp_path / "s", Faults(), n_cameras=2, sync="none")
     session = load_session(root)
     assert session.static_trial is None and session.sync == "none"
@@ -41,6 +41,7 @@ def test_no_static_trial_scales_on_the_stillest_dynamic_window(tmp_path: Path) -
     assert walk["status"] == "done", walk.get("error")
     assert walk["steps"]["triangulation"]["sync_method"] == "none"
     on = walk["steps"]["scaling"]["scaled_on"]
-    assert on["trial"] == "walk" and on["kind"] == "dynamic" and on["motion_mm"] >= 0
+    assert on["trial"] == "walk" and on["kind"] == "dynamic" and on["method"] == "whole trial"
+    assert on["level"] == "standing" and 10 <= on["frames"] <= on["frames_of"], on
     assert (tmp_path / "out" / "walk" / "kinematics.mot").is_file()
     assert walk["steps"]["ik"]["frames"] == walk["steps"]["triangulation"]["frames"]

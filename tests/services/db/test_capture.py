@@ -226,13 +226,6 @@ def test_trial_list_pages_and_filters(
         ({"limit": 10_000}, "limit"),
         ({"offset": -1}, "offset"),
         ({"created_after": datetime(2024, 1, 1)}, "created_after"),
-        (
-            {
-                "created_after": datetime(2024, 2, 1, tzinfo=UTC),
-                "created_before": datetime(2024, 1, 1, tzinfo=UTC),
-            },
-            "created_after",
-        ),
     ],
 )
 def test_bad_list_arguments_name_the_field(
@@ -241,6 +234,18 @@ def test_bad_list_arguments_name_the_field(
     with pytest.raises(FieldValidationError) as caught:
         list_trials(db, owner_id=owner.id, **kwargs)
     assert caught.value.field == field
+
+
+def test_a_reversed_date_range_is_an_empty_page(db: Session, owner: User) -> None:
+    """What the spec allows (issue 27): `created_after` later than `created_before` matches
+    nothing, and says so with an empty page rather than a 422."""
+    page = list_trials(
+        db,
+        owner_id=owner.id,
+        created_after=datetime(2024, 2, 1, tzinfo=UTC),
+        created_before=datetime(2024, 1, 1, tzinfo=UTC),
+    )
+    assert page.data == [] and page.count == 0
 
 
 def test_sessions_list_filters_by_subject(db: Session, owner: User) -> None:
