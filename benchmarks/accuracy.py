@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.enhancer import enhance
+from pipeline.enhancement.enhancer import enhance
 from pipeline.io.trc import write_trc
 from pipeline.metrics import kinematic_error
 from pipeline.opensim.ik import run_ik

@@ -30,7 +30,7 @@ from pipeline.pose.cards import get_pose_model
 from pipeline.pose.layouts import to_markerflow
 from pipeline.pose.onnx_sessions import run_batched
 from pipeline.pose.tracking import TrackState
-from pipeline.triangulation import triangulate
+from pipeline.triangulation.dlt import triangulate
 from pipeline.video import read_frames
 
 DECODINGS = ("regression", "heatmap")

@@ -24,7 +24,8 @@ import numpy as np
 from pipeline.config import CameraSelection, RunConfig
 from pipeline.io.atomic import write_json_atomic
 from pipeline.io.mot import read_mot
-from pipeline.process import process_session
+from pipeline.report import ReportError, TrialReport, TriangulationResult, read_report
+from pipeline.run.process import process_session
 from pipeline.session import Session, load_session
 from pipeline.stage_configs import EnhancerConfig, SyncConfig
 
@@ -71,14 +72,20 @@ def disjoint_splits(cameras: Sequence[str]) -> list[tuple[tuple[str, ...], tuple
     return out
 
 
-def kinematics_on_clock(out: Path, trial: str, report: dict[str, Any], offsets_all: dict):
+def triangulated(report: TrialReport) -> TriangulationResult:
+    """The triangulation of a run that got past it (a done run's); ReportError if none."""
+    if report.steps.triangulation is None:
+        raise ReportError(f"trial {report.trial}'s report has no triangulation ({report.status})")
+    return report.steps.triangulation
+
+
+def kinematics_on_clock(out: Path, trial: str, report: TrialReport, offsets_all: dict):
     """A run's DOFs ``(T, 12)`` and the frame of each row on the all-camera clock: the row's
     frame in its first camera's recording, shifted by that camera's all-camera offset."""
     mot = read_mot(out / trial / "kinematics.mot")
-    tri = report["steps"]["triangulation"]
-    first_cam = next(iter(tri["first_frame"]))
-    fps = float(tri["fps"])
-    frames = np.round(mot.times * fps).astype(int) + int(tri["first_frame"][first_cam])
+    tri = triangulated(report)
+    first_cam = next(iter(tri.first_frame))
+    frames = np.round(mot.times * tri.fps).astype(int) + tri.first_frame[first_cam]
     frames -= int(offsets_all.get(first_cam, 0))
     values = np.stack([mot.column(d) for d in DOFS], axis=1)
     return frames, values
@@ -98,37 +105,46 @@ def rmse_deg(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray])
     }
 
 
-def _seen(report: dict[str, Any]) -> dict[str, Any]:
-    tri = report["steps"].get("triangulation", {})
+def _seen(report: TrialReport) -> dict[str, Any]:
+    ik, scaling, unc = report.steps.ik, report.steps.scaling, report.steps.uncertainty
     return {
-        "status": report["status"],
-        "error": report.get("error"),
-        "frames": tri.get("frames"),
-        "sync_method": tri.get("sync_method"),
-        "sync_offsets": {c: v["offset_frames"] for c, v in tri.get("sync", {}).items()},
-        "sync_status": {c: v.get("status") for c, v in tri.get("sync", {}).items()},
-        "reprojection_px": tri.get("reprojection_px"),
-        "per_camera": tri.get("per_camera"),
-        "threshold_px": tri.get("threshold_px"),
-        "flagged_frames": tri.get("flagged_frames"),
-        "flagged_points": tri.get("flagged_points"),
-        "interpolated_points": tri.get("interpolated_points"),
-        "swaps": {c: v["frames"] for c, v in tri.get("left_right_swaps", {}).items()},
-        "warnings": tri.get("warnings", []),
-        "ik_marker_rms_mm": report["steps"].get("ik", {}).get("marker_rms_mm", {}).get("mean"),
-        "scaled_on": report["steps"].get("scaling", {}).get("scaled_on"),
+        "status": report.status,
+        "error": report.error,
+        **_triangulation_seen(report.steps.triangulation),
+        "ik_marker_rms_mm": ik.marker_rms_mm.mean if ik else None,
+        "scaled_on": scaling.scaled_on if scaling else None,
         "uncertainty": _stated(report),
-        "trust_flags": [
-            f["message"] for f in report["steps"].get("uncertainty", {}).get("flags", [])
-        ],
+        "trust_flags": [f.message for f in unc.flags] if unc else [],
     }
 
 
-def _stated(report: dict[str, Any]) -> dict[str, dict[str, float]]:
-    """The run's stated interval per DOF of :data:`DOFS` (empty when it stated none)."""
-    dofs = report["steps"].get("uncertainty", {}).get("dofs", {})
+def _triangulation_seen(tri: TriangulationResult | None) -> dict[str, Any]:
+    if tri is None:  # the run stopped before it
+        nothing = ("frames", "sync_method", "reprojection_px", "per_camera", "threshold_px")
+        counts = ("flagged_frames", "flagged_points", "interpolated_points")
+        empty = {"sync_offsets": {}, "sync_status": {}, "swaps": {}, "warnings": []}
+        return dict.fromkeys(nothing + counts) | empty
     return {
-        d: {k: dofs[d][k] for k in ("sigma_deg", "bound95_deg", "measured_deg")}
+        "frames": tri.frames,
+        "sync_method": tri.sync_method,
+        "sync_offsets": {c: v.offset_frames for c, v in tri.sync.items()},
+        "sync_status": {c: v.status for c, v in tri.sync.items()},
+        "reprojection_px": tri.reprojection_px.model_dump(),
+        "per_camera": tri.per_camera,
+        "threshold_px": tri.threshold_px,
+        "flagged_frames": tri.flagged_frames,
+        "flagged_points": tri.flagged_points,
+        "interpolated_points": tri.interpolated_points,
+        "swaps": {c: v.frames for c, v in tri.left_right_swaps.items()},
+        "warnings": tri.warnings,
+    }
+
+
+def _stated(report: TrialReport) -> dict[str, dict[str, float | None]]:
+    """The run's stated interval per DOF of :data:`DOFS` (empty when it stated none)."""
+    dofs = report.steps.uncertainty.dofs if report.steps.uncertainty else {}
+    return {
+        d: dofs[d].model_dump(include={"sigma_deg", "bound95_deg", "measured_deg"})
         for d in DOFS
         if d in dofs
     }
@@ -186,12 +202,13 @@ def run(
         config = replace(config, enhancer=EnhancerConfig(model=bench.enhancer))
     cameras = session.camera_names
     dynamic = [t.name for t in session.trials if t.kind == "dynamic"]
-    runs: dict[tuple[str, ...], dict[str, dict[str, Any]]] = {}
+    runs: dict[tuple[str, ...], dict[str, TrialReport]] = {}
     for cams in reversed(subsets(cameras, bench.sizes)):  # the full rig first
         if progress:
             progress(label(cams))
         out = workdir / label(cams).replace("+", "_")
-        runs[cams] = process_session(session, out, replace(config, selection=CameraSelection(cams)))
+        subset = replace(config, selection=CameraSelection(cams))
+        runs[cams] = {t: read_report(r) for t, r in process_session(session, out, subset).items()}
         if cams == tuple(cameras):
             session = _on_rig_pose(session_dir, session, out, workdir / "rig-pose-session")
     everything = runs[tuple(cameras)]
@@ -211,9 +228,8 @@ def run(
         clocks[cams] = {}
         for t in dynamic:
             rep, ref = reports[t], everything[t]
-            if rep["status"] == "done" and ref["status"] == "done":
-                offsets = ref["steps"]["triangulation"]["sync"]
-                offsets_all = {c: v["offset_frames"] for c, v in offsets.items()}
+            if rep.status == "done" and ref.status == "done":
+                offsets_all = {c: v.offset_frames for c, v in triangulated(ref).sync.items()}
                 out = workdir / label(cams).replace("+", "_")
                 clocks[cams][t] = kinematics_on_clock(out, t, rep, offsets_all)
     base = clocks[tuple(cameras)]

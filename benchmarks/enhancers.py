@@ -29,7 +29,7 @@ import numpy as np
 
 from benchmarks.accuracy import AccuracyConfig
 from models.registry import load_registry
-from pipeline.enhancer import enhance, load_enhancer
+from pipeline.enhancement.enhancer import enhance, load_enhancer
 from pipeline.errors import PipelineError
 from pipeline.markers import DEFAULT_FEATURES
 from pipeline.metrics import kinematic_error

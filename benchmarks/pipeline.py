@@ -16,11 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.consistency import triangulated
 from pipeline.config import PoseChoice, RunConfig
 from pipeline.io.mot import read_mot
 from pipeline.io.trc import read_trc
 from pipeline.metrics import kinematic_error
-from pipeline.process import process_session
+from pipeline.report import TrialReport, read_report
+from pipeline.run.process import process_session
 from pipeline.session import load_session
 from pipeline.synthetic.seeds import PIPELINE_BENCH_SEED
 from pipeline.synthetic.sessions import SessionConfig, truth_kinematics, write_session
@@ -50,9 +52,10 @@ def _truth_on(trial_truth: Path, first_frame: int, n_frames: int) -> np.ndarray:
     return kp.positions[first_frame : first_frame + n_frames]
 
 
-def _trial_metrics(root: Path, out: Path, name: str, report: dict[str, Any]) -> dict[str, Any]:
-    tri = report["steps"]["triangulation"]
-    first = tri["first_frame"]["cam0"]  # cam0 frame i shows truth frame i
+def _trial_metrics(root: Path, out: Path, name: str, report: TrialReport) -> dict[str, Any]:
+    tri = triangulated(report)
+    sync = report.step("triangulation")["sync"]  # with `still`, a field the schema does not type
+    first = tri.first_frame["cam0"]  # cam0 frame i shows truth frame i
     est = read_trc(out / name / "keypoints.trc")
     truth_pos = _truth_on(root / "truth" / name, first, est.n_frames)
     err = np.linalg.norm(est.positions - truth_pos, axis=2)
@@ -61,14 +64,14 @@ def _trial_metrics(root: Path, out: Path, name: str, report: dict[str, Any]) -> 
         "sync": {
             cam: {
                 "true_offset_frames": offsets[cam],
-                "found_offset_frames": tri["sync"][cam]["offset_frames"],
-                "still": tri["sync"][cam]["still"],
+                "found_offset_frames": tri.sync[cam].offset_frames,
+                "still": sync[cam]["still"],
             }
             for cam in offsets
         },
         "keypoints_3d_rmse_mm": float(1000 * np.sqrt(np.nanmean(err**2))),
     }
-    if report["kind"] == "dynamic":
+    if report.kind == "dynamic":
         truth = truth_kinematics(root / "truth" / name, first)
         result["kinematics"] = kinematic_error(truth, read_mot(out / name / "kinematics.mot"))
     return result
@@ -80,8 +83,9 @@ def run(config: PipelineBenchConfig, workdir: Path | None = None) -> dict[str, A
         write_session(root, config.session())
         session = load_session(root)
         out = root / "output"
-        reports = process_session(session, out, RunConfig(pose=PoseChoice("stub")))
-        failed = {n: r["error"] for n, r in reports.items() if r["status"] != "done"}
+        docs = process_session(session, out, RunConfig(pose=PoseChoice("stub")))
+        reports = {n: read_report(r) for n, r in docs.items()}
+        failed = {n: r.error for n, r in reports.items() if r.status != "done"}
         if failed:
             raise RuntimeError(f"pipeline failed on {failed}")
         trials = {n: _trial_metrics(root, out, n, r) for n, r in reports.items()}
@@ -94,8 +98,8 @@ def run(config: PipelineBenchConfig, workdir: Path | None = None) -> dict[str, A
     }
     steps: dict[str, dict[str, float]] = {}
     for r in reports.values():
-        frames = r["steps"]["triangulation"]["frames"]
-        for step, sec in r["seconds"].items():
+        frames = triangulated(r).frames
+        for step, sec in r.seconds.items():
             key = step.split(":")[0]
             s = steps.setdefault(key, {"seconds": 0.0, "frames": 0})
             s["seconds"] += sec

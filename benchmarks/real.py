@@ -26,7 +26,6 @@ Reported, with no ground truth (there is none for a real recording):
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,12 +38,14 @@ from benchmarks.consistency import (
     kinematics_on_clock,
     label,
     rmse_deg,
+    triangulated,
 )
 from benchmarks.consistency import run as run_consistency
 from benchmarks.pose2sim_run import kinematics_on_frames, prepare_project, run_pose2sim
 from pipeline.config import PoseChoice, RunConfig
 from pipeline.io.atomic import write_json_atomic
 from pipeline.pose.keypoint_files import read_keypoints_npz
+from pipeline.report import TrialReport, read_report, step_entry
 from pipeline.session import load_session
 from pipeline.stage_configs import SyncConfig
 
@@ -56,28 +57,25 @@ def _rig_dir(workdir: Path, cameras: Sequence[str]) -> Path:
     return workdir / label(cameras).replace("+", "_")
 
 
-def _pose_stats(rig: Path, trial: str, report: dict[str, Any]) -> dict[str, dict[str, Any]]:
+def _pose_stats(rig: Path, trial: str, report: TrialReport) -> dict[str, dict[str, Any]]:
     stats: dict[str, dict[str, Any]] = {}
-    for name, step in report["steps"].items():
-        if not name.startswith("pose:"):
-            continue
-        camera = name.removeprefix("pose:")
+    for camera, step in report.steps.pose.items():
         pose = read_keypoints_npz(rig / trial / "pose" / f"{camera}.npz")
         conf = np.nan_to_num(np.asarray(pose.keypoints)[..., 2])
         detected = conf.max(axis=-1) > 0
-        seconds = float(report["seconds"][name])
+        seconds = report.seconds[step_entry("pose", camera)]
         stats[camera] = {
             "frames": int(conf.shape[0]),
             "fps": conf.shape[0] / seconds if seconds > 0 else None,
             "detected_fraction": float(detected.mean()) if detected.size else 0.0,
             "mean_confidence": float(conf[detected].mean()) if detected.any() else None,
-            "layout": step.get("layout"),
-            "source": step.get("source"),
+            "layout": step.layout,
+            "source": step.source,
         }
     return stats
 
 
-def _per_enhancer(result: dict[str, Any], report: dict[str, Any]) -> dict[str, Any]:
+def _per_enhancer(result: dict[str, Any], report: TrialReport) -> dict[str, Any]:
     pairs = {k: {"rmse_vs_all_deg": v["rmse_vs_all_deg"]} for k, v in result["pairs"].items()}
     means = [v["rmse_vs_all_deg"] for v in pairs.values() if v["rmse_vs_all_deg"] is not None]
     return {
@@ -85,9 +83,9 @@ def _per_enhancer(result: dict[str, Any], report: dict[str, Any]) -> dict[str, A
         "pairs_mean_rmse_deg": float(np.mean(means)) if means else None,
         "pairs_max_rmse_deg": float(np.max(means)) if means else None,
         "disjoint": {k: {"rmse_deg": v["rmse_deg"]} for k, v in result["disjoint"].items()},
-        "seconds": report["seconds"],
-        "status": report["status"],
-        "error": report.get("error"),
+        "seconds": dict(report.seconds),
+        "status": report.status,
+        "error": report.error,
     }
 
 
@@ -114,7 +112,7 @@ def run(
         "trial": trial,
         "pose_model": pose.model,
     }
-    rigs: dict[str, tuple[Path, dict[str, Any]]] = {}
+    rigs: dict[str, tuple[Path, TrialReport]] = {}
     for i, name in enumerate(enhancers):
         work = workdir / name
         result = run_consistency(
@@ -125,19 +123,19 @@ def run(
             progress=None if progress is None else (lambda s, n=name: progress(f"{n}: {s}")),
         )
         rig = _rig_dir(work, cameras)
-        report = json.loads((rig / trial / "report.json").read_text())
+        report = read_report(rig / trial / "report.json")
         rigs[name] = (rig, report)
         if i == 0:
-            tri = report["steps"].get("triangulation", {})
+            tri = report.steps.triangulation
             out.update(
                 default_enhancer=name,
                 pose=_pose_stats(rig, trial, report),
                 reprojection_px={
-                    **(tri.get("reprojection_px") or {}),
-                    "per_camera": tri.get("per_camera"),
+                    **(tri.reprojection_px.model_dump() if tri else {}),
+                    "per_camera": tri.per_camera if tri else None,
                 },
-                sync_method=tri.get("sync_method"),
-                subject_height=report["steps"].get("enhancement", {}).get("subject_height"),
+                sync_method=tri.sync_method if tri else None,
+                subject_height=report.step("enhancement").get("subject_height"),
             )
             if (work / RIG_POSE / "session.json").is_file():
                 source = work / RIG_POSE  # later enhancers reuse these 2D keypoints
@@ -156,11 +154,13 @@ def run(
     return out
 
 
-def _against_v03(out: dict[str, Any], rigs: dict[str, tuple[Path, dict]], trial: str) -> None:
+def _against_v03(
+    out: dict[str, Any], rigs: dict[str, tuple[Path, TrialReport]], trial: str
+) -> None:
     """Each enhancer's whole-rig kinematics against v0.3's (same keypoints, same clock)."""
     clocks = {}
     for name, (rig, report) in rigs.items():
-        if report["status"] == "done":
+        if report.status == "done":
             clocks[name] = kinematics_on_clock(rig, trial, report, {})
     for name, entry in out["enhancers"].items():
         vs = rmse_deg(clocks[name], clocks[V03]) if name in clocks and V03 in clocks else None
@@ -173,7 +173,7 @@ def _against_v03(out: dict[str, Any], rigs: dict[str, tuple[Path, dict]], trial:
 
 def _against_pose2sim(
     out: dict[str, Any],
-    rigs: dict[str, tuple[Path, dict]],
+    rigs: dict[str, tuple[Path, TrialReport]],
     trial: str,
     pose_session: Path,
     project_dir: Path,
@@ -186,11 +186,10 @@ def _against_pose2sim(
     per_dof: dict[str, Any] = {}
     for name, (rig, report) in rigs.items():
         entry = out["enhancers"][name].setdefault("real", {})
-        if report["status"] != "done":
+        if report.status != "done":
             entry["vs_pose2sim_deg"] = None
             continue
-        fps = float(report["steps"]["triangulation"]["fps"])
-        theirs = kinematics_on_frames(project, fps, DOFS)
+        theirs = kinematics_on_frames(project, triangulated(report).fps, DOFS)
         vs = rmse_deg(kinematics_on_clock(rig, trial, report, {}), theirs)
         entry["vs_pose2sim_deg"] = vs["mean"]
         per_dof[name] = {"frames": vs["frames"], "per_dof": vs["per_dof"]}

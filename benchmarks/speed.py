@@ -50,8 +50,8 @@ from pipeline.io.trc import read_trc
 from pipeline.opensim.ik_chunks import run_ik_chunked
 from pipeline.opensim.scaling import scale_model
 from pipeline.outputs import trial_dir
-from pipeline.pose.trial_keypoints import step_pose
-from pipeline.process import (
+from pipeline.run.pose_step import step_pose
+from pipeline.run.process import (
     enhanced_frames_only,
     step_enhancement,
     step_scaling,

@@ -27,7 +27,8 @@ import numpy as np
 from pipeline.config import RunConfig
 from pipeline.io.mot import read_mot
 from pipeline.metrics import kinematic_error
-from pipeline.process import process_session
+from pipeline.report import read_report
+from pipeline.run.process import process_session
 from pipeline.session import load_session
 from pipeline.synthetic.faults import Faults, write_fault_session
 from pipeline.synthetic.seeds import UNCERTAINTY_BENCH_SEED
@@ -84,12 +85,14 @@ def run_case(
     the uncertainty step runs again, on its kinematics: the step is what is measured."""
     done = root / "out" / motion / "report.json"
     if done.is_file() and (root / "session.json").is_file():
-        report = json.loads(done.read_text())
-        if report["status"] == "done":
+        report = read_report(done)
+        if report.status == "done":
             session = load_session(root)
             trial = next(t for t in session.trials if t.name == motion)
-            step = step_uncertainty(session, trial, root / "out", config)
-            report["steps"]["uncertainty"] = step
+            # the step's new result in the kept report, read back through the schema
+            doc = report.model_dump()
+            doc["steps"]["uncertainty"] = step_uncertainty(session, trial, root / "out", config)
+            report = read_report(doc)
     else:
         fault, noise_px = faults(condition, n_cameras)
         write_fault_session(
@@ -103,29 +106,33 @@ def run_case(
             noise_px=noise_px,
             sync="none",
         )
-        report = process_session(load_session(root), root / "out", config)[motion]
-    if report["status"] != "done":
-        return [{"case": f"{n_cameras} {condition} {motion} {seed}", "error": report["error"]}]
+        report = read_report(process_session(load_session(root), root / "out", config)[motion])
+    case = f"{n_cameras} {condition} {motion} {seed}"
+    if report.status != "done":
+        return [{"case": case, "error": report.error}]
+    if report.steps.uncertainty is None:
+        return [{"case": case, "error": "the uncertainty step did not run"}]
     truth = synthesize_trial(motion, seed, duration_s=2.0).coordinates
     est = read_mot(root / "out" / motion / "kinematics.mot")
     err = kinematic_error(truth, est).rot_rmse_deg
-    unc = report["steps"]["uncertainty"]
+    unc = report.steps.uncertainty
+    written = report.step("uncertainty")  # the step's fields the schema does not type
     return [
         {
             "cameras": n_cameras,
             "condition": condition,
             "motion": motion,
             "seed": seed,
-            "cameras_re_solved": len(unc["cameras_re_solved"]),
+            "cameras_re_solved": len(written["cameras_re_solved"]),
             "dof": dof,
             "rmse_deg": err[dof],
-            "measured_deg": v["measured_deg"],
-            "sigma_deg": v["sigma_deg"],
-            "bound95_deg": v["bound95_deg"],
-            "flagged": unc["flagged"],
-            "flags": [f["reason"] for f in unc["flags"]],
+            "measured_deg": v.measured_deg,
+            "sigma_deg": v.sigma_deg,
+            "bound95_deg": v.bound95_deg,
+            "flagged": written["flagged"],
+            "flags": [f["reason"] for f in written["flags"]],
         }
-        for dof, v in unc["dofs"].items()
+        for dof, v in unc.dofs.items()
         if dof in err
     ]
 

@@ -49,6 +49,10 @@ class InverseKinematicsError(PipelineError):
     """OpenSim inverse kinematics failed."""
 
 
+class DynamicsError(PipelineError):
+    """The dynamics step (contact model, Moco tracking solve, loads, inverse dynamics) failed."""
+
+
 class StaticTrialError(PipelineError):
     """No still window suitable for scaling was found in a static trial."""
 

@@ -7,9 +7,14 @@ Per trial, under ``OUT/<trial>/``: ``pose/<camera>.npz`` (2D keypoints), ``keypo
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Sequence
 from pathlib import Path
 
+from pipeline.pose.keypoint_files import inspect_keypoints_npz
 from pipeline.session import TrialSpec
+
+log = logging.getLogger(__name__)
 
 
 def trial_dir(out: Path, trial: TrialSpec) -> Path:
@@ -27,3 +32,16 @@ def height_path(out: Path) -> Path:
 
 def scaled_model_path(out: Path) -> Path:
     return model_dir(out) / "scaled_lstm.osim"
+
+
+def pose_layout(out: Path, trial: TrialSpec, cameras: Sequence[str]) -> str | None:
+    """The 2D layout the pose step gave those of ``cameras`` it ran for in ``trial``; None
+    when there are none (3D keypoints made elsewhere) or they differ (a rig mixing detectors
+    has no one layout to choose an enhancer for)."""
+    pose = trial_dir(out, trial) / "pose"
+    files = [pose / f"{c}.npz" for c in cameras]
+    layouts = {inspect_keypoints_npz(f).layout.name for f in files if f.is_file()}
+    if len(layouts) > 1:
+        log.warning("trial %s mixes 2D layouts %s", trial.name, sorted(layouts))
+        return None
+    return layouts.pop() if layouts else None

@@ -30,7 +30,12 @@ _ONE_THREAD = {
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
 }
-_PRELOAD = ["pipeline.opensim.scaling", "pipeline.process"]
+#: The environment the fork server and spawned children start in: one thread, and no working
+#: directory on their import path (PYTHON_SAFE_PATH). The server starts as ``python -c``, which
+#: puts the working directory first, and there a user's own ``pipeline/`` or ``models/``
+#: folder shadowed ours (the editable install's finder comes after the path).
+_CHILD_ENV = {**_ONE_THREAD, "PYTHONSAFEPATH": "1"}
+_PRELOAD = ["pipeline.opensim.scaling", "pipeline.run.process"]
 #: Top-level packages of ours: those of their modules this process has loaded are preloaded too.
 _OURS = frozenset({"pipeline", "services", "benchmarks", "training"})
 
@@ -71,8 +76,8 @@ def warm_up() -> None:
 
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(_preload())
-    saved = {k: os.environ.get(k) for k in _ONE_THREAD}
-    os.environ.update(_ONE_THREAD)
+    saved = {k: os.environ.get(k) for k in _CHILD_ENV}
+    os.environ.update(_CHILD_ENV)
     try:
         forkserver.ensure_running()
     finally:
@@ -137,8 +142,8 @@ def _may_start_processes() -> Iterator[multiprocessing.context.BaseContext]:
     else:
         ctx = multiprocessing.get_context("spawn")
     # The fork server (started on first use) and spawned children copy this environment.
-    saved = {k: os.environ.get(k) for k in _ONE_THREAD}
-    os.environ.update(_ONE_THREAD)
+    saved = {k: os.environ.get(k) for k in _CHILD_ENV}
+    os.environ.update(_CHILD_ENV)
     # A Celery prefork child is marked daemonic, and multiprocessing then refuses to start
     # children (they could outlive it). These cannot: each exits when this process does
     # (_pool_child), and process_pool joins them before it returns.

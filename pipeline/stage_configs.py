@@ -16,7 +16,7 @@ from pipeline.errors import (
     SyncError,
 )
 
-# Gap filling (pipeline.gaps).
+# Gap filling (pipeline.filtering.gaps).
 
 GapMethod = Literal["cubic", "pchip"]
 
@@ -66,7 +66,7 @@ class SyncConfig:
             )
 
 
-# Low-pass filtering (pipeline.filtering).
+# Low-pass filtering (pipeline.filtering.butterworth).
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class FilterConfig:
             raise FilteringError(f"method must be 'pchip' or 'cubic', got {self.method!r}")
 
 
-# Left/right swap fixing (pipeline.left_right).
+# Left/right swap fixing (pipeline.triangulation.left_right).
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,7 @@ class LeftRightConfig:
     passes: int | None = None
 
 
-# View agreement in triangulation (pipeline.view_agreement).
+# View agreement in triangulation (pipeline.triangulation.view_agreement).
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ class ViewAgreementConfig:
     left_right: LeftRightConfig = field(default_factory=LeftRightConfig)
 
 
-# Marker enhancement (pipeline.enhancer).
+# Marker enhancement (pipeline.enhancement.enhancer).
 
 #: The default enhancer per 2D pose layout, chosen by measurement: the one that wins on real
 #: detectors' keypoints and on `markerflow bench enhancers` together, among those whose
@@ -148,7 +148,7 @@ AUTO_ENHANCER: Final[str] = "auto"
 
 @dataclass(frozen=True)
 class EnhancerConfig:
-    #: A registered enhancer, or AUTO_ENHANCER (pipeline.enhancer.resolve_enhancer).
+    #: A registered enhancer, or AUTO_ENHANCER (pipeline.enhancement.choice.resolve_enhancer).
     model: str = AUTO_ENHANCER
     #: Keypoint gaps up to this long are interpolated (PCHIP) before enhancement.
     max_gap_s: float = 0.2

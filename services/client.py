@@ -190,6 +190,10 @@ class Client:
     def run(self, run_id: int) -> JSON:
         return self._json("GET", f"/runs/{run_id}")
 
+    def run_report(self, run_id: int) -> JSON:
+        """The finished run's report (pipeline.report's schema)."""
+        return self._json("GET", f"/runs/{run_id}/report")
+
     def trial_runs(self, trial_id: int) -> list[JSON]:
         return self._json("GET", f"/trials/{trial_id}/runs", params={"limit": 100})["data"]
 

@@ -28,12 +28,14 @@ ARTIFACT_EXTENSIONS: dict[ArtifactKind, str] = {
     ArtifactKind.KEYPOINTS_2D: "npz",
     ArtifactKind.KEYPOINTS_TRC: "trc",
     ArtifactKind.MARKERS_TRC: "trc",
+    ArtifactKind.MARKERS_C3D: "c3d",
     ArtifactKind.KINEMATICS_MOT: "mot",
     ArtifactKind.SCALED_OSIM: "osim",
     ArtifactKind.REPORT_JSON: "json",
     ArtifactKind.IK_ERRORS: "sto",
     ArtifactKind.VIEWS_2D: "npz",
     ArtifactKind.UNCERTAINTY_JSON: "json",
+    ArtifactKind.BODY_TRANSFORMS: "json",
 }
 #: What each kind of upload is stored as (first: the default). Keypoints are an NPZ or a zip
 #: of one camera's OpenPose JSON folder, kept as what they are.

@@ -112,15 +112,57 @@ def cycles(edges: dict[Edge, Where]) -> list[list[str]]:
     return found
 
 
-def test_no_cycles_between_packages() -> None:
-    edges = import_edges()
+def cycle_report(edges: dict[Edge, Where]) -> list[str]:
+    """Each cycle, and the imports that make it."""
     report = []
     for comp in cycles(edges):
         report.append(" <-> ".join(comp))
         for (a, b), where in sorted(edges.items()):
             if a in comp and b in comp:
                 report.append(f"  {a} -> {b}: {', '.join(where)}")
+    return report
+
+
+def test_no_cycles_between_packages() -> None:
+    report = cycle_report(import_edges())
     assert not report, "import cycles between packages:\n" + "\n".join(report)
+
+
+#: The chain's stages, each a folder of pipeline/ (and the engine that runs them, `run`).
+STAGES = ("pose", "sync", "triangulation", "filtering", "enhancement", "opensim", "run")
+
+
+def stage_of(module: str) -> str | None:
+    """Inside pipeline/: a folder is one node (a stage), a root module is its own (the shared
+    types); None outside pipeline/."""
+    parts = module.split(".")
+    if parts[0] != "pipeline" or len(parts) == 1:
+        return None
+    if (ROOT / "pipeline" / parts[1]).is_dir():
+        return f"pipeline/{parts[1]}"
+    return f"pipeline.{parts[1]}"
+
+
+def stage_edges() -> dict[Edge, Where]:
+    edges: dict[Edge, Where] = defaultdict(list)
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        rel = path.relative_to(ROOT)
+        src = stage_of(".".join(rel.with_suffix("").parts))
+        for module, line in imports_of(path):
+            dst = stage_of(module)
+            if src and dst and dst != src and f"{rel}:{line}" not in edges[(src, dst)]:
+                edges[(src, dst)].append(f"{rel}:{line}")
+    return edges
+
+
+def test_the_stages_are_folders_with_no_cycle_between_them() -> None:
+    assert all((ROOT / "pipeline" / s / "__init__.py").is_file() for s in STAGES)
+    edges = stage_edges()
+    report = cycle_report(edges)
+    assert not report, "import cycles between pipeline stages:\n" + "\n".join(report)
+    # the stages never reach into the engine that runs them
+    into_run = [w for (a, b), w in edges.items() if b == "pipeline/run" and a != "pipeline/run"]
+    assert not into_run, into_run
 
 
 def test_pipeline_imports_no_web_queue_or_db_code() -> None:

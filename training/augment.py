@@ -4,10 +4,11 @@ Rotations: each window is seen in 8 orientations, 6 about the vertical (60 degre
 a per-window random offset) and 2 uniformly random 3D ones; index ``r`` in 0..7 picks one, and
 the same (window, r) always gets the same rotation. Then, on the keypoints only: left/right
 swaps on a few frames (pose estimators mislabel sides), Gaussian noise (18 mm per axis), and
-short dropouts filled as the runtime fills them (pipeline.gaps, cubic, <= 0.2 s). Finally the
-runtime's normalization: root = mean of the noisy hips, subtract it, divide by height, append
-height and mass; inputs are then standardized with the training set's mean/std, outputs are
-left in height units (the runtime multiplies them by height and adds the root back).
+short dropouts filled as the runtime fills them (pipeline.filtering.gaps, cubic, <= 0.2 s).
+Finally the runtime's normalization: root = mean of the noisy hips, subtract it, divide by
+height, append height and mass; inputs are then standardized with the training set's
+mean/std, outputs are left in height units (the runtime multiplies them by height and adds
+the root back).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import Final
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pipeline.gaps import fill_short_gaps
+from pipeline.filtering.gaps import fill_short_gaps
 from pipeline.markers import (
     ANATOMICAL_MARKERS,
     ARM_FEATURES,
@@ -128,7 +129,8 @@ def swap_left_right(kp: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig
 
 def drop_and_fill(kp: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
     """In a ``dropout_prob`` fraction of windows, remove one keypoint for 1..max_gap_frames
-    interior frames and fill the gap as pipeline.enhancer does (fill_short_gaps, cubic)."""
+    interior frames and fill the gap as pipeline.enhancement.enhancer does (fill_short_gaps,
+    cubic)."""
     out = kp.copy()
     n_frames = kp.shape[1]
     if n_frames < 4:

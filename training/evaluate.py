@@ -1,7 +1,7 @@
 """Scoring enhancers on held-out windows: test-set RMSE through the runtime's own sub-models.
 
-Every enhancer, ours or OpenCap's, is run through pipeline.enhancer.SubModel.run (the exact
-runtime normalization) on the same windows, with the same fixed augmentation: rotation
+Every enhancer, ours or OpenCap's, is run through pipeline.enhancement.enhancer.SubModel.run
+(the exact runtime normalization) on the same windows, with the same fixed augmentation: rotation
 ``i % 8`` of window ``i`` and 18 mm keypoint noise, no swaps or dropouts.
 """
 
@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from pipeline.enhancer import Enhancer, providers, sub_model
+from pipeline.enhancement.enhancer import Enhancer, sub_model
 from pipeline.markers import ANATOMICAL_MARKERS, DEFAULT_FEATURES, ROOT_PAIR, indices
+from pipeline.onnx_providers import providers
 from pipeline.trajectories import MarkerTrajectories
 from training.augment import AugmentConfig, add_noise, rotate, rotation_matrices
 from training.windows import WindowSet
@@ -62,10 +63,13 @@ def local_enhancer(
 def enhance_with(
     enhancer: Enhancer, keypoints: MarkerTrajectories, height_m: float, mass_kg: float
 ) -> MarkerTrajectories:
-    """pipeline.enhancer.enhance for gap-free keypoints, with an enhancer object in hand."""
+    """pipeline.enhancement.enhancer.enhance for gap-free keypoints, with an enhancer object in
+    hand."""
     pos = keypoints.positions
     if not np.isfinite(pos).all():
-        raise ValueError("enhance_with needs finite keypoints; use pipeline.enhancer.enhance")
+        raise ValueError(
+            "enhance_with needs finite keypoints; use pipeline.enhancement.enhancer.enhance"
+        )
     root = pos[:, [keypoints.names.index(n) for n in ROOT_PAIR]].mean(axis=1, keepdims=True)
     out = []
     for sub in (enhancer.body, enhancer.arm):

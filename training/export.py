@@ -1,8 +1,9 @@
 """ONNX export with OpenCap's contract, checked against PyTorch, and the model folder layout.
 
-Contract (what pipeline.enhancer feeds and expects): input ``[batch, time, 47]`` (body) or
-``[batch, time, 23]`` (arm), float32, standardized; output ``[batch, time, 105]`` / ``[..., 24]``
-in height units relative to the hip midpoint; batch and time axes dynamic. Beside each
+Contract (what pipeline.enhancement.enhancer feeds and expects): input ``[batch, time, 47]``
+(body) or ``[batch, time, 23]`` (arm), float32, standardized; output ``[batch, time, 105]``
+/ ``[..., 24]`` in height units relative to the hip midpoint; batch and time axes dynamic.
+Beside each
 ``model.onnx``: ``mean.npy`` and ``std.npy`` (float64, one value per input feature).
 """
 

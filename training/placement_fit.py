@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from pipeline.enhancer import Enhancer, SubModel, load_enhancer
+from pipeline.enhancement.enhancer import Enhancer, SubModel, load_enhancer
 from pipeline.markers import KEYPOINTS, ROOT_PAIR, indices
 from pipeline.synthetic.seeds import BENCH_SEED
 from pipeline.synthetic.subjects import KEYPOINT_MARKERS

@@ -23,7 +23,7 @@ from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix, csr_matrix
 
 from pipeline.camera import Camera
-from pipeline.triangulation import triangulate
+from pipeline.triangulation.dlt import triangulate
 
 #: The first pass's loss scale, as a multiple of ``loss_px``.
 WIDE_LOSS = 4.0

@@ -36,10 +36,10 @@ import numpy as np
 from pipeline.calibration.bundle import WIDE_LOSS, BundleLayout, observations, solve
 from pipeline.camera import Camera
 from pipeline.errors import CalibrationError, InputShapeError
-from pipeline.left_right import fix_left_right
 from pipeline.stage_configs import CalibrationConfig, ViewAgreementConfig
-from pipeline.triangulation import triangulate
-from pipeline.view_agreement import REFERENCE_DIAGONAL_PX, camera_errors, pair_errors
+from pipeline.triangulation.dlt import triangulate
+from pipeline.triangulation.left_right import fix_left_right
+from pipeline.triangulation.view_agreement import REFERENCE_DIAGONAL_PX, camera_errors, pair_errors
 
 #: The refined calibration, kept in the trial's folder (markerflow calibration JSON).
 REFINED_CALIBRATION = "calibration_refined.json"

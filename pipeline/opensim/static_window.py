@@ -29,7 +29,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from pipeline.errors import ScalingError, StaticTrialError
-from pipeline.filtering import filter_trajectories
+from pipeline.filtering.butterworth import filter_trajectories
 from pipeline.markers import ROOT, ROOT_PAIR
 from pipeline.stage_configs import FilterConfig, StaticWindowConfig
 from pipeline.trajectories import MarkerTrajectories

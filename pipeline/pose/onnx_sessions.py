@@ -14,8 +14,8 @@ import onnxruntime as ort
 from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 
 from models.registry import sha256_of
-from pipeline.enhancer import providers
 from pipeline.errors import PoseModelError
+from pipeline.onnx_providers import providers
 
 #: What onnxruntime raises for a file it cannot load or run (they derive from Exception).
 ORT_ERRORS: tuple[type[Exception], ...] = (

@@ -40,9 +40,9 @@ import numpy as np
 
 from pipeline.errors import FrameError
 from pipeline.markers import KEYPOINTS, ROOT
+from pipeline.pose.disk_palette import PALETTE_BGR
 from pipeline.pose.layouts import BODY_25
 from pipeline.pose.result import PoseResult
-from pipeline.synthetic.render import PALETTE_BGR
 from pipeline.video import probe_video, read_frames
 
 STUB_VERSION: Final[str] = "stub-disks-1"

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.camera import Camera
-from pipeline.triangulation import dlt_rows, mean_view_error, solve_weighted_dlt, view_errors_px
+from pipeline.triangulation.dlt import dlt_rows, mean_view_error, solve_weighted_dlt, view_errors_px
 
 #: Points solved per batch, to bound memory on long scans.
 _CHUNK_POINTS = 200_000

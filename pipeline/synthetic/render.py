@@ -1,9 +1,8 @@
 """Videos of a synthetic subject: one coloured disk per keypoint, seen by a virtual camera.
 
 Each of the 20 :data:`pipeline.markers.KEYPOINTS` is a filled, anti-aliased disk of its own
-fully saturated colour (:data:`PALETTE_BGR`, HSV ``(hue, 1, 1)``; the hue of keypoint ``k``
-is ``18 deg * HUE_INDEX[k]``). The hue order is permuted so that keypoints that come close
-on the body (heel/ankle/toes, hips/wrists, left/right feet) are at least 90 deg apart in hue.
+fully saturated colour (:data:`PALETTE_BGR`, kept in :mod:`pipeline.pose.disk_palette` beside
+the detector that looks for it).
 :class:`pipeline.pose.stub.StubDetector` finds the disks by these colours.
 
 A disk is the keypoint's projection through the camera's distortion (``Camera.project``),
@@ -23,7 +22,6 @@ Files are MP4 (fourcc ``mp4v``), written to a temporary name and renamed into pl
 
 from __future__ import annotations
 
-import colorsys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,27 +34,12 @@ from pipeline.camera import Camera
 from pipeline.errors import InputShapeError, VideoError
 from pipeline.io.atomic import atomic_path
 from pipeline.markers import KEYPOINTS
+from pipeline.pose.disk_palette import PALETTE_BGR
 from pipeline.synthetic.rig import RigSpec
 from pipeline.trajectories import MarkerTrajectories
 
 RENDERER_VERSION: Final[str] = "disks-1"
 FOURCC: Final[str] = "mp4v"
-N_HUES: Final[int] = 20
-#: Hue slot (of N_HUES, 18 deg apart) of each keypoint, in KEYPOINTS order.
-HUE_INDEX: Final[tuple[int, ...]] = (
-    10, 19, 4, 9, 17, 2, 12, 7, 15, 0, 14, 5, 18, 8, 13, 3, 11, 1, 16, 6,
-)  # fmt: skip
-
-
-def _palette() -> np.ndarray:
-    rgb = [colorsys.hsv_to_rgb(i / N_HUES, 1.0, 1.0) for i in HUE_INDEX]
-    out = np.round(np.array(rgb)[:, ::-1] * 255).astype(np.uint8)
-    out.setflags(write=False)
-    return out
-
-
-#: ``(20, 3)`` BGR uint8 colour of each keypoint's disk, in KEYPOINTS order.
-PALETTE_BGR: Final[np.ndarray] = _palette()
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.gaps import find_runs
+from pipeline.filtering.gaps import find_runs
 
 #: A camera whose leave-out effect is this many times the median of the others' stands out...
 EFFECT_RATIO = 3.0

@@ -25,11 +25,11 @@ import numpy as np
 
 from pipeline.camera import Camera
 from pipeline.config import RunConfig
-from pipeline.enhancer import enhance
-from pipeline.filtering import filter_trajectories
+from pipeline.enhancement.enhancer import enhance
+from pipeline.filtering.butterworth import filter_trajectories
 from pipeline.markers import KEYPOINTS
 from pipeline.trajectories import MarkerTrajectories
-from pipeline.triangulation import triangulate
+from pipeline.triangulation.dlt import triangulate
 
 #: A resampled residual is scaled by sqrt(2C / (2C - 3)): a DLT point fitted to C views
 #: (2C equations, 3 unknowns) leaves residuals smaller than the views' own noise.

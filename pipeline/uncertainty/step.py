@@ -25,8 +25,7 @@ from pipeline.io.atomic import write_json_atomic
 from pipeline.io.mot import read_mot
 from pipeline.markers import ANATOMICAL_MARKERS, ROTATIONAL_DOFS
 from pipeline.opensim.ik_chunks import run_ik_chunked
-from pipeline.outputs import height_path, scaled_model_path, trial_dir
-from pipeline.pose.trial_keypoints import pose_layout
+from pipeline.outputs import height_path, pose_layout, scaled_model_path, trial_dir
 from pipeline.session import Session, TrialSpec
 from pipeline.trajectories import MarkerTrajectories
 from pipeline.uncertainty.flags import (

@@ -31,6 +31,7 @@ from services.api.routes import (
     artifacts,
     auth,
     batches,
+    geometry,
     media,
     runs,
     sessions,
@@ -148,6 +149,7 @@ def create_app(
     app.state.token_cache = TokenCache()
     install_error_handlers(app)
     app.include_router(api_router())
+    app.include_router(geometry.router)  # outside /api: public and cacheable
     install_openapi(app, settings)
 
     static_dir = dashboard_dir or STATIC_DIR

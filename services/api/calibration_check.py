@@ -10,7 +10,7 @@ from pydantic import BaseModel
 
 from pipeline.camera import cameras_from_dict
 from pipeline.errors import CalibrationError, TriangulationError
-from pipeline.triangulation import check_camera_spacing
+from pipeline.triangulation.dlt import check_camera_spacing
 
 MAX_CAMERA_NAME = 64  # uploads.camera is VARCHAR(64)
 

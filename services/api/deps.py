@@ -83,19 +83,19 @@ async def get_db(request: Request, settings: SettingsDep) -> AsyncIterator[Sessi
                     await anyio.to_thread.run_sync(session.close, limiter=anyio.CapacityLimiter(1))
 
 
-SessionDep = Annotated[Session, Depends(get_db)]
+DbSessionDep = Annotated[Session, Depends(get_db)]
 
 
 async def db_call(request: Request, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
     """`fn(*args, **kwargs)` with this request's session: right here for a GET on SQLite,
-    else on a thread (needs SessionDep resolved first)."""
+    else on a thread (needs DbSessionDep resolved first)."""
     if request.state.db_inline:
         return fn(*args, **kwargs)
     return await anyio.to_thread.run_sync(partial(fn, *args, **kwargs))
 
 
 def db_lease(request: Request) -> DbLease:
-    """This request's place in the DbGate (needs SessionDep resolved first)."""
+    """This request's place in the DbGate (needs DbSessionDep resolved first)."""
     return request.state.db_lease
 
 
@@ -143,7 +143,7 @@ def _touch(db: Session, token_id: int, now: datetime) -> None:
 
 async def get_current_user(
     request: Request,
-    db: SessionDep,
+    db: DbSessionDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> User:
     if credentials is None:
@@ -229,7 +229,7 @@ PathId = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 
 async def owned_subject(
-    request: Request, subject_id: PathId, db: SessionDep, user: CurrentUser
+    request: Request, subject_id: PathId, db: DbSessionDep, user: CurrentUser
 ) -> Subject:
     find = subjects.get_owned_subject
     subject = await db_call(request, find, db, owner_id=user.id, subject_id=subject_id)
@@ -239,7 +239,7 @@ async def owned_subject(
 
 
 async def owned_session(
-    request: Request, session_id: PathId, db: SessionDep, user: CurrentUser
+    request: Request, session_id: PathId, db: DbSessionDep, user: CurrentUser
 ) -> CaptureSession:
     find = capture.get_owned_session
     session = await db_call(request, find, db, owner_id=user.id, session_id=session_id)
@@ -249,7 +249,7 @@ async def owned_session(
 
 
 async def owned_trial(
-    request: Request, trial_id: PathId, db: SessionDep, user: CurrentUser
+    request: Request, trial_id: PathId, db: DbSessionDep, user: CurrentUser
 ) -> Trial:
     find = capture.get_owned_trial
     trial = await db_call(request, find, db, owner_id=user.id, trial_id=trial_id)
@@ -258,7 +258,7 @@ async def owned_trial(
     return trial
 
 
-async def owned_run(request: Request, run_id: PathId, db: SessionDep, user: CurrentUser) -> Run:
+async def owned_run(request: Request, run_id: PathId, db: DbSessionDep, user: CurrentUser) -> Run:
     run = await db_call(request, runs.get_owned_run, db, owner_id=user.id, run_id=run_id)
     if run is None:
         raise not_found("run", run_id)
@@ -276,7 +276,7 @@ def _owned_artifact(db: Session, owner_id: int, artifact_id: int) -> Artifact | 
 
 
 async def owned_artifact(
-    request: Request, artifact_id: PathId, db: SessionDep, user: CurrentUser
+    request: Request, artifact_id: PathId, db: DbSessionDep, user: CurrentUser
 ) -> Artifact:
     artifact = await db_call(request, _owned_artifact, db, user.id, artifact_id)
     if artifact is None:
@@ -291,7 +291,7 @@ def _visible_batch(db: Session, user: User, batch_id: int) -> Batch | None:
 
 
 async def visible_batch(
-    request: Request, batch_id: PathId, db: SessionDep, user: CurrentUser
+    request: Request, batch_id: PathId, db: DbSessionDep, user: CurrentUser
 ) -> Batch:
     """The user's batch; admins see every batch."""
     batch = await db_call(request, _visible_batch, db, user, batch_id)

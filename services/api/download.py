@@ -26,6 +26,7 @@ from services.storage import CHUNK_BYTES, ArtifactStore
 # Where each artifact kind goes; {t} is the trial's file-safe name.
 LAYOUT: dict[ArtifactKind, str] = {
     ArtifactKind.MARKERS_TRC: "MarkerData/{t}.trc",
+    ArtifactKind.MARKERS_C3D: "MarkerData/{t}.c3d",
     ArtifactKind.KEYPOINTS_TRC: "MarkerData/{t}_keypoints.trc",
     ArtifactKind.SCALED_OSIM: "OpenSimData/Model/{t}_scaled.osim",
     ArtifactKind.KINEMATICS_MOT: "OpenSimData/Kinematics/{t}.mot",

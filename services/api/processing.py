@@ -19,8 +19,10 @@ from sqlalchemy.orm import Session
 
 from models.registry import load_registry
 from pipeline.config import CameraSelection, RunConfig, select_cameras
-from pipeline.errors import ConfigError, PoseModelError
+from pipeline.enhancement.choice import resolve_enhancer
+from pipeline.errors import ConfigError, PipelineError, PoseModelError
 from pipeline.pose.cards import get_pose_model, list_pose_models
+from pipeline.pose.source_layout import expected_layout
 from pipeline.stage_configs import AUTO_ENHANCER, DEFAULT_ENHANCER
 from services.api.calibration_check import camera_names
 from services.api.errors import ApiError
@@ -30,6 +32,7 @@ from services.db.enums import RunStatus, TrialStatus, UploadKind
 from services.db.tables import Run, Trial
 from services.queue_contract import Dispatcher, DispatchError
 from services.settings import get_settings
+from services.storage import ArtifactStore
 
 log = logging.getLogger(__name__)
 
@@ -166,23 +169,48 @@ def lock_trial(db: Session, trial: Trial) -> Trial:
     return trial
 
 
+def resolve_auto_enhancer(
+    db: Session, store: ArtifactStore, trial: Trial, settings: dict[str, Any]
+) -> dict[str, Any]:
+    """The run's ``{"name", "version"}`` of the enhancer, with ``auto`` resolved now by the
+    layout the trial's 2D keypoints will have (pipeline.pose.source_layout) and the rule the
+    enhancement step applies (pipeline.enhancement.choice), so the run names it from the start.
+    A file that cannot be read leaves ``auto``: its pose step says what is wrong with it."""
+    asked = settings["enhancer"]["model"]
+    if asked != AUTO_ENHANCER:
+        return {"name": asked, "version": load_registry().get(asked, "enhancer").version}
+    cameras = settings["selection"]["cameras"]
+    uploads = [u for u in capture.list_uploads(db, trial_id=trial.id) if u.camera in cameras]
+    kind = "videos" if any(u.kind == UploadKind.VIDEO for u in uploads) else "keypoints"
+    paths = [store.path_for(u.storage_key) for u in uploads]
+    try:
+        layout = expected_layout(kind, paths, settings["pose"]["model"])
+    except (PipelineError, OSError):
+        return {"name": AUTO_ENHANCER, "version": None}
+    name = resolve_enhancer(AUTO_ENHANCER, layout)
+    return {"name": name, "version": load_registry().get(name, "enhancer").version}
+
+
 def queue_trial(
     db: Session,
+    store: ArtifactStore,
     trial: Trial,
     *,
     settings: dict[str, Any],
     model_versions: dict[str, Any],
     batch_id: int | None = None,
 ) -> Run:
-    """A new Run for the trial, made its current run at once, and the trial queued.
+    """A new Run for the trial, made its current run at once, and the trial queued, with
+    enhancer ``auto`` resolved (`resolve_auto_enhancer`).
 
     The caller has checked `not_ready_reason`; old runs and their artifacts are kept.
     """
+    enhancer = resolve_auto_enhancer(db, store, trial, settings)
     run = runs.create_run(
         db,
         trial,
         pipeline_version=pipeline_version(),
-        model_versions=model_versions,
+        model_versions={**model_versions, "enhancer": enhancer},
         settings=settings,
         batch_id=batch_id,
     )

@@ -171,3 +171,26 @@ def uncertainty(
 
 bench_app.command("speed")(bench_speed)
 bench_app.command("real")(bench_real)
+
+
+@bench_app.command("dynamics")
+@friendly
+def dynamics(
+    data: Annotated[
+        Path | None,
+        typer.Option(help="OpenSim's Gait10dof18musc walking example (default: ../shared)"),
+    ] = None,
+    foot: Annotated[str, typer.Option(help="whose gait cycle: r, or l (held out of tuning)")] = "r",
+    mesh_intervals: Annotated[int, typer.Option(min=2, help="Moco mesh intervals")] = 50,
+    out: Annotated[Path | None, typer.Option(help="keep the solve's files here")] = None,
+    json_path: Annotated[Path | None, typer.Option("--json", help="write the scores")] = None,
+) -> None:
+    """Ground reaction forces and joint moments from the lab kinematics (torque tracking with
+    Moco), against the force plates and OpenSim's inverse dynamics."""
+    from benchmarks.dynamics import main
+
+    argv = ["--foot", foot, "--mesh-intervals", str(mesh_intervals)]
+    argv += ["--data", str(data)] if data is not None else []
+    argv += ["--out", str(out)] if out is not None else []
+    argv += ["--json", str(json_path)] if json_path is not None else []
+    main(argv)

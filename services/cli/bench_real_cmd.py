@@ -18,7 +18,7 @@ console = Console()
 def enhancers_for(layout: str, wanted: str) -> list[str]:
     """The layout's default enhancer first, then every other installed one (or ``wanted``)."""
     from models.registry import load_registry
-    from pipeline.enhancer import default_enhancer
+    from pipeline.enhancement.choice import default_enhancer
 
     default = default_enhancer(layout)
     if wanted:

@@ -19,7 +19,7 @@ def _sample_keypoints(into: Path) -> tuple[Path, Path] | None:
     or None when the sample is not installed (`markerflow models fetch` installs it)."""
     from pipeline.config import RunConfig
     from pipeline.errors import ModelAssetError
-    from pipeline.pose.trial_keypoints import step_pose
+    from pipeline.run.pose_step import step_pose
     from pipeline.session import load_session
     from services.cli.sample_cmd import sample_session
 

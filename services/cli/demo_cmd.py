@@ -55,7 +55,8 @@ def demo(
     root = output / "session"
     console.print(
         f"\nSession (videos, calibration.json, session.json): {root}\n"
-        f"Results per trial (keypoints.trc, markers.trc, kinematics.mot, report.json): "
+        f"Results per trial (keypoints.trc, markers.trc, markers.c3d, kinematics.mot, "
+        f"report.json): "
         f"{root}/output/\nScaled model: {root}/output/model/scaled_lstm.osim\n"
         f"Re-run it yourself: markerflow process {root} --pose stub"
     )
@@ -72,7 +73,7 @@ def keypoints_demo(
 ) -> None:
     """Synthetic subject -> 3D keypoints (with noise) -> enhanced markers -> scaled model -> IK."""
     # OpenSim, onnxruntime and scipy: only once the command runs
-    from pipeline.enhancer import enhance
+    from pipeline.enhancement.enhancer import enhance
     from pipeline.io.trc import write_trc
     from pipeline.metrics import kinematic_error
     from pipeline.opensim.ik import run_ik

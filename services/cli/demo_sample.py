@@ -5,7 +5,6 @@ processed by the queued worker with the real pose model, and its result printed.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,6 +12,7 @@ from typing import Any
 
 import typer
 
+from pipeline.report import TrialReport, read_report
 from services.cli.errors import stderr
 from services.cli.session_upload import process_uploaded, upload_session_folder
 from services.client import Client
@@ -40,37 +40,34 @@ def _row(label: str, value: str) -> str:
     return f"  {label:<13}{value}"
 
 
-def sample_summary(run: JSON, report: JSON) -> list[str]:
+def sample_summary(run: JSON, report: TrialReport) -> list[str]:
     """The lines printed for a finished run of the sample: frames, cameras, reprojection,
     IK marker error, and the run's trust (verdict, flags, a few DOFs' ±1σ)."""
-    steps = report.get("steps", {})
-    tri, ik = steps.get("triangulation", {}), steps.get("ik", {})
+    tri, ik = report.steps.triangulation, report.steps.ik
     cameras = run["settings"]["selection"]["cameras"]
-    reproj = tri.get("reprojection_px", {}).get("mean")
-    height = steps.get("enhancement", {}).get("subject_height", {})
+    reproj = tri.reprojection_px.mean if tri else None
+    height = report.step("enhancement").get("subject_height")  # not typed: read as written
+    frames = f"{tri.frames} at {tri.fps:g} fps" if tri else "? at ? fps"
+    sync = tri.sync_method if tri else "?"
     lines = [
-        _row(
-            "frames",
-            f"{tri.get('frames', '?')} at {tri.get('fps', 0):g} fps "
-            f"(pose {pose_model(run, steps)}, sync {tri.get('sync_method', '?')})",
-        ),
+        _row("frames", f"{frames} (pose {pose_model(run, report)}, sync {sync})"),
         _row("cameras", f"{len(cameras)}: {', '.join(cameras)}"),
         _row("reprojection", f"{reproj:.2f} px mean" if reproj is not None else "?"),
     ]
     if ik:
-        rms = ik["marker_rms_mm"]
-        lines.append(_row("IK markers", f"{rms['mean']:.1f} mm RMS mean, {rms['max']:.1f} worst"))
+        rms = ik.marker_rms_mm
+        lines.append(_row("IK markers", f"{rms.mean:.1f} mm RMS mean, {rms.max:.1f} worst"))
     if isinstance(height, dict) and height.get("height_m"):
         lines.append(_row("height", f"{height['height_m']:.2f} m (estimated from the keypoints)"))
     lines.extend(trust_lines(run.get("trust")))
     return lines
 
 
-def pose_model(run: JSON, steps: JSON) -> str:
+def pose_model(run: JSON, report: TrialReport) -> str:
     """The pose model the run used: its pose steps' source (``blazepose-full@0.10.14 (...)``)
     without the note, else the run's setting."""
-    sources = [v.get("source", "") for k, v in steps.items() if k.startswith("pose-")]
-    return sources[0].split(" (")[0] if sources and sources[0] else run["settings"]["pose"]["model"]
+    sources = [p.source for p in report.steps.pose.values() if p.source]
+    return sources[0].split(" (")[0] if sources else run["settings"]["pose"]["model"]
 
 
 def trust_lines(trust: JSON | None) -> list[str]:
@@ -122,7 +119,7 @@ def run_sample(api: Client, data_dir: Path) -> SampleResult:
                 f"real sample, trial {spec.name}: run {run['id']} failed: {run['error_message']}"
             )
         files = api.download_run(run["id"], data_dir / "results" / f"sample_{run['id']}")
-        report = json.loads(files["report_json"].read_text())
+        report = read_report(files["report_json"])
         typer.echo(
             f"Real video: Pose2Sim Demo_SinglePerson, trial {spec.name} "
             f"(run {run['id']}, {time.monotonic() - t0:.0f} s)"

@@ -24,7 +24,7 @@ def enhance_command(
     max_gap_s: Annotated[float, typer.Option(help="Interpolate keypoint gaps up to this.")] = 0.2,
 ) -> None:
     """Predict the 43 anatomical markers; the output .trc also carries the input keypoints."""
-    from pipeline.enhancer import enhance  # onnxruntime: only once the command runs
+    from pipeline.enhancement.enhancer import enhance  # onnxruntime: only once the command runs
     from pipeline.io.trc import read_trc, write_trc
 
     keypoints = read_trc(input_trc)

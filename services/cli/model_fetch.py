@@ -8,6 +8,7 @@ from pathlib import Path
 
 from models.registry import ModelEntry, Registry, RegistryError, Source, sha256_of
 from pipeline.errors import ModelAssetError
+from pipeline.opensim import geometry
 from pipeline.pose.conversions import install_converted, needs_conversion
 from services.cli.source_archives import (
     LOCAL_OPTION,
@@ -56,7 +57,11 @@ def _local_archive(source: Source, archives: Sequence[Path]) -> Path | None:
 
 
 def _pending(model: ModelEntry, force: bool) -> bool:
-    return not model.is_local and (force or bool(model.verify()) or needs_conversion(model))
+    if model.is_local:
+        return False
+    return (
+        force or bool(model.verify()) or needs_conversion(model) or geometry.needs_conversion(model)
+    )
 
 
 def _wanted(registry: Registry, names: Sequence[str]) -> list[ModelEntry]:
@@ -117,5 +122,8 @@ def fetch_all(
                 if m.convert:
                     progress(f"converting {m.name} {m.version} to ONNX")
                     install_converted(m)
+                if m.converted:
+                    progress(f"converting {m.name} {m.version} meshes to GLB")
+                    geometry.install_converted(m)
                 done.append(m)
     return done

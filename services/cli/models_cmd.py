@@ -73,7 +73,7 @@ def list_models(
         if not m.requested():
             status = f"not fetched (on request: markerflow models fetch {m.name})"
         elif verify:
-            bad = m.verify()
+            bad = m.verify() + m.verify_converted()
             status = "ok" if not bad else ("missing" if not m.installed() else f"corrupt: {bad}")
         else:
             status = "installed" if m.installed() else "missing"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich import box
@@ -16,6 +16,9 @@ from pipeline.parallel import default_workers
 from pipeline.stage_configs import SyncMethod
 from services.cli.errors import friendly
 from services.cli.progress import step_progress
+
+if TYPE_CHECKING:  # building the report's models costs `process --help` 30 ms
+    from pipeline.report import TrialReport, TriangulationResult, UncertaintyResult
 
 console = Console()
 
@@ -48,7 +51,7 @@ def process(
     ] = default_of("calibration.refine"),
 ) -> None:
     """Pose -> sync -> triangulation -> filtering -> enhancement -> scaling -> IK, per trial."""
-    from pipeline.process import process_session  # heavy: only when it runs
+    from pipeline.run.process import process_session  # heavy: only when it runs
     from pipeline.session import load_session
 
     session = load_session(session_dir)
@@ -71,29 +74,29 @@ def process(
             bar.update(task, description=f"{trial}: {step}")
             bar.advance(task)
 
-        reports = process_session(session, out, config, progress=advance)
+        reports = trial_reports(process_session(session, out, config, progress=advance))
         bar.update(task, completed=total, description="process")
     console.print(summary_table(reports))
     for name, r in reports.items():
-        if r["status"] != "done":
+        if r.status != "done":
             console.print(
-                f"[red]{name}[/] failed at {r['failed_step']}: {r['error_type']}: {r['error']}",
+                f"[red]{name}[/] failed at {r.failed_step}: {r.error_type}: {r.error}",
                 soft_wrap=True,
             )
-        for flag in r["steps"].get("uncertainty", {}).get("flags", []):
-            console.print(f"[yellow]{name}[/] flagged: {flag['message']}", soft_wrap=True)
+        for flag in r.steps.uncertainty.flags if r.steps.uncertainty else []:
+            console.print(f"[yellow]{name}[/] flagged: {flag.message}", soft_wrap=True)
     console.print(
-        f"results in {out}/ (per trial: keypoints.trc, markers.trc, kinematics.mot, "
-        f"report.json; scaled model in {out}/model/)"
+        f"results in {out}/ (per trial: keypoints.trc, markers.trc, markers.c3d, "
+        f"kinematics.mot, report.json; scaled model in {out}/model/)"
     )
-    if any(r["status"] != "done" for r in reports.values()):
+    if any(r.status != "done" for r in reports.values()):
         raise typer.Exit(code=1)
 
 
 def planned_steps(session: Any, n_cameras: int) -> int:
-    """How many steps `process_session` reports for the session (pipeline.steps' table: a
+    """How many steps `process_session` reports for the session (pipeline.run.steps' table: a
     per-camera step once per camera; with no static trial, the once-per-session steps once)."""
-    from pipeline.steps import role, steps_for
+    from pipeline.run.steps import role, steps_for
 
     self_scaling = session.static_trial is None
     per_trial = [
@@ -106,48 +109,64 @@ def planned_steps(session: Any, n_cameras: int) -> int:
     return sum(n_cameras if s.per_camera else 1 for s in per_trial) + len(once)
 
 
-def sync_cell(triangulation: dict[str, Any]) -> str:
+def trial_reports(docs: dict[str, dict[str, Any]]) -> dict[str, TrialReport]:
+    """`process_session`'s reports, read through the report schema; ReportError naming the
+    trial and the field that does not fit."""
+    from pipeline.report import ReportError, read_report
+
+    reports = {}
+    for name, doc in docs.items():
+        try:
+            reports[name] = read_report(doc)
+        except ReportError as exc:
+            raise ReportError(f"trial {name}: {exc}") from None
+    return reports
+
+
+def sync_cell(triangulation: TriangulationResult | None) -> str:
     """The sync offsets as one short cell: only the cameras moved, e.g. ``cam03 +2``."""
-    offsets = {c: v["offset_frames"] for c, v in triangulation.get("sync", {}).items()}
+    if triangulation is None:
+        return ""
+    offsets = {c: v.offset_frames for c, v in triangulation.sync.items()}
     if not offsets:
         return ""
-    if triangulation.get("sync_method") == "none":
+    if triangulation.sync_method == "none":
         return "off"  # hardware-synced: nothing was searched
     moved = [f"{c} {o:+d}" for c, o in offsets.items() if o]
     return ", ".join(moved) or "all 0"
 
 
-def trust_cell(uncertainty: dict[str, Any]) -> str:
+def trust_cell(uncertainty: UncertaintyResult | None) -> str:
     """The trial's mean stated 1-sigma over its DOFs, ``!`` after it when a flag was raised
     (the flags are printed after the table)."""
-    dofs = uncertainty.get("dofs") or {}
-    if not dofs:
+    if uncertainty is None:
         return ""
-    mean = sum(v["sigma_deg"] for v in dofs.values()) / len(dofs)
-    return f"{mean:.1f}{'!' if uncertainty.get('flagged') else ''}"
+    stated = [v.sigma_deg for v in uncertainty.dofs.values() if v.sigma_deg is not None]
+    if not stated:
+        return ""
+    return f"{sum(stated) / len(stated):.1f}{'!' if uncertainty.flags else ''}"
 
 
-def summary_table(reports: dict[str, dict[str, Any]]) -> Table:
+def summary_table(reports: dict[str, TrialReport]) -> Table:
     """One row per trial, short enough for an 80-column terminal: no vertical rules, and
     only the trial name and the sync cell may wrap (a failed trial's step and error are
     printed after the table)."""
     headers = ("trial", "kind", "status", "frames", "sync", "reproj px", "IK mm", "±1σ°", "s")
     rows = []
     for name, r in reports.items():
-        tri = r["steps"].get("triangulation", {})
-        ik = r["steps"].get("ik", {})
-        reproj = tri.get("reprojection_px", {}).get("mean")
+        tri, ik = r.steps.triangulation, r.steps.ik
+        reproj = tri.reprojection_px.mean if tri else None
         rows.append(
             (
                 name,
-                r["kind"],
-                r["status"],
-                str(tri.get("frames", "")),
+                r.kind,
+                r.status,
+                str(tri.frames) if tri else "",
                 sync_cell(tri),
                 f"{reproj:.2f}" if reproj is not None else "",
-                f"{ik['marker_rms_mm']['mean']:.1f}" if ik else "",
-                trust_cell(r["steps"].get("uncertainty", {})),
-                f"{sum(r['seconds'].values()):.1f}",
+                f"{ik.marker_rms_mm.mean:.1f}" if ik else "",
+                trust_cell(r.steps.uncertainty),
+                f"{sum(r.seconds.values()):.1f}",
             )
         )
     table = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)

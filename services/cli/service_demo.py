@@ -11,7 +11,6 @@ results, the API docs and the dashboard are. The server stops at the end unless 
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import socket
@@ -27,6 +26,7 @@ from pathlib import Path
 
 import typer
 
+from pipeline.report import ReportError, read_report
 from services.cli.errors import stderr
 from services.cli.session_upload import process_uploaded, upload_session_folder
 from services.client import ApiResponseError, Client, RunTimeout
@@ -92,8 +92,10 @@ def _errors(truth_dir: Path, report_path: Path, mot_path: Path) -> dict[str, flo
     from pipeline.metrics import kinematic_error
     from pipeline.synthetic.sessions import truth_kinematics
 
-    report = json.loads(report_path.read_text())
-    first = report["steps"]["triangulation"]["first_frame"]["cam0"]
+    tri = read_report(report_path).steps.triangulation
+    if tri is None:
+        raise DemoError(f"{report_path}: the run has kinematics but no triangulation")
+    first = tri.first_frame["cam0"]  # cam0's frame i shows the truth's frame i
     return kinematic_error(truth_kinematics(truth_dir, first), read_mot(mot_path)).summary()
 
 
@@ -233,6 +235,6 @@ def service_demo(keep: bool = False, port: int = 8000) -> None:
                 _print_where(server, sessions, zip_path)
                 if keep:
                     server.wait()
-    except (DemoError, SampleRunError, ApiResponseError, RunTimeout) as exc:
+    except (DemoError, SampleRunError, ApiResponseError, RunTimeout, ReportError) as exc:
         stderr.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(code=1) from None

@@ -5,6 +5,7 @@ path outside `/api` and `/assets` with `static/index.html`, so the browser-side 
 paths like `/sessions` or `/trials/3` (a reload or a shared link opens the right page). The
 API's own routes, registered first, always win; unknown `/api/...` paths keep the API's JSON
 404. Until `make setup` has built the dashboard, those pages answer 503 saying how to build it.
+`/geometry` (the bone meshes, services.api.routes.geometry) is kept out of the page too.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from starlette.types import Scope
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 ASSETS_PATH = "/assets"
 #: Paths (and everything under them) never answered with the dashboard's page.
-RESERVED = ("/api", ASSETS_PATH)
+RESERVED = ("/api", ASSETS_PATH, "/geometry")
 
 # Scripts, styles and connections from this origin only: the token lives in sessionStorage,
 # so no inline or third-party script may ever run next to it. blob: is for downloads.

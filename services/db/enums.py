@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 
+from pipeline.run.steps import recorded_steps
 from services.db.errors import IllegalTransitionError
 
 
@@ -75,17 +76,13 @@ def check_run_transition(current: RunStatus, target: RunStatus) -> None:
     raise IllegalTransitionError(current.value, target.value)
 
 
-class StepName(enum.StrEnum):
-    """Pipeline stages, in the order a run executes them."""
-
-    POSE = "pose"
-    SYNC = "sync"
-    TRIANGULATION = "triangulation"
-    FILTERING = "filtering"
-    ENHANCEMENT = "enhancement"
-    SCALING = "scaling"
-    IK = "ik"
-    UNCERTAINTY = "uncertainty"
+#: The recorded steps of a run (POSE = "pose", ...), in the order a run executes them: the
+#: steps' table's (pipeline.run.steps.recorded_steps), never written out again here. A step added
+#: to the table is a StepName at once; the columns' CHECK constraints need a migration, and
+#: tests/migrations/test_migrations.py fails until there is one.
+StepName = enum.StrEnum(
+    "StepName", [(name.upper(), name) for name in recorded_steps()], module=__name__
+)
 
 
 class StepStatus(enum.StrEnum):
@@ -101,12 +98,14 @@ class ArtifactKind(enum.StrEnum):
     KEYPOINTS_2D = "keypoints_2d"
     KEYPOINTS_TRC = "keypoints_trc"
     MARKERS_TRC = "markers_trc"
+    MARKERS_C3D = "markers_c3d"
     KINEMATICS_MOT = "kinematics_mot"
     SCALED_OSIM = "scaled_osim"
     REPORT_JSON = "report_json"
     IK_ERRORS = "ik_errors"
     VIEWS_2D = "views_2d"
     UNCERTAINTY_JSON = "uncertainty_json"
+    BODY_TRANSFORMS = "body_transforms"
 
 
 class Sex(enum.StrEnum):

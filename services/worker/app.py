@@ -79,6 +79,13 @@ def broker_settings(settings: Settings) -> tuple[str, str | None]:
     return url, None
 
 
+def restore_mutex_expire_s(visibility_timeout_s: int) -> int:
+    """How long the lock of a sweep for lapsed messages lives. A sweep takes milliseconds,
+    but a lock taken the instant Redis went down is never released, and with kombu's 5
+    minutes it stopped every redelivery that long after the restart."""
+    return max(5, min(60, visibility_timeout_s // 4))
+
+
 def celery_config(settings: Settings, worker: WorkerSettings) -> dict[str, Any]:
     broker_url, transport = broker_settings(settings)
     visibility = worker.visibility_timeout
@@ -87,6 +94,7 @@ def celery_config(settings: Settings, worker: WorkerSettings) -> dict[str, Any]:
         # Sweep for messages of dead workers every few seconds (kombu's default: ~100 s).
         transport_options["unacked_restore_interval"] = max(1, min(10, visibility // 4))
         transport_options["unacked_restore_throttle"] = 1
+        transport_options["unacked_mutex_expire"] = restore_mutex_expire_s(visibility)
         if worker.instance_id:
             transport_options[WORKER_ID_OPTION] = worker.instance_id
     if broker_url.startswith("sqlite"):

@@ -46,6 +46,8 @@ class RunContext:
     cameras: tuple[str, ...]
     #: camera name -> its index in the calibration (the `cam{i}` of artifact keys)
     camera_index: dict[str, int]
+    #: the markers a session with no static trial scales on (services.worker.session_scaling)
+    scaling_trials: tuple[tuple[str, Path], ...] | None = None
 
 
 def work_trial_name(trial_id: int) -> str:

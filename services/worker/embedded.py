@@ -93,6 +93,9 @@ def worker_env(settings: Settings, extra: dict[str, str] | None = None) -> dict[
     if settings.redis_url:
         env["MARKERFLOW_REDIS_URL"] = settings.redis_url
     env.update({var: "1" for var in THREAD_ENV})
+    # `python -m celery` puts the working directory first on the import path: a folder
+    # there with its own `models/` or `pipeline/` would shadow the installed project.
+    env["PYTHONSAFEPATH"] = "1"
     env.update(extra or {})
     return env
 

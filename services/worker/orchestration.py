@@ -1,4 +1,4 @@
-"""A run's canvas, and a session's: the steps of `pipeline.steps` for the run's trial, in order.
+"""A run's canvas, and a session's: the steps of `pipeline.run.steps` for the run's trial, in order.
 
 One trial::
 
@@ -40,7 +40,7 @@ from sqlalchemy.orm import Session as DbSession
 
 from pipeline.config import RunConfig, select_cameras
 from pipeline.errors import ConfigError
-from pipeline.steps import role, steps_for
+from pipeline.run.steps import role, steps_for
 from services.db.enums import TrialKind
 from services.db.errors import NotFoundError
 from services.db.tables import CaptureSession, Run, Trial
@@ -90,7 +90,7 @@ def _task(app: Celery, name: str, *args: object) -> Signature:
 
 
 def run_chain(app: Celery, plan: RunPlan, finalize_id: str) -> Signature:
-    """The run's steps (pipeline.steps, for its trial's role) then finalize."""
+    """The run's steps (pipeline.run.steps, for its trial's role) then finalize."""
     parts: list[Signature] = []
     for step in steps_for(role(plan.kind.value, plan.scales_itself)):
         if not step.per_camera:

@@ -1,4 +1,4 @@
-"""Queues, task names, routes and time limits, from the steps' table (pipeline.steps).
+"""Queues, task names, routes and time limits, from the steps' table (pipeline.run.steps).
 
 Pose estimation runs on the `pose` queue (GPU workers in a server install); everything else on
 `cpu`. The embedded install runs one worker that consumes both.
@@ -12,7 +12,7 @@ from typing import Any
 
 from kombu import Queue as KombuQueue
 
-from pipeline.steps import STEPS, Step
+from pipeline.run.steps import STEPS, Step
 from services.db.enums import StepName
 
 
@@ -27,7 +27,7 @@ def task_name(step: Step) -> str:
 
 FINALIZE = "markerflow.finalize"
 
-#: One task per step of pipeline.steps.STEPS (POSE = "markerflow.pose", ...), then FINALIZE.
+#: One task per step of pipeline.run.steps.STEPS (POSE = "markerflow.pose", ...), then FINALIZE.
 TaskName = enum.StrEnum(
     "TaskName",
     [(s.name.upper(), task_name(s)) for s in STEPS] + [("FINALIZE", FINALIZE)],

@@ -21,7 +21,7 @@ from sqlalchemy.orm import joinedload, selectinload
 from pipeline.errors import FilteringError, PipelineError, SyncError
 from pipeline.io.atomic import write_json_atomic
 from pipeline.outputs import trial_dir
-from pipeline.steps import STEPS, role, steps_for
+from pipeline.run.steps import STEPS, role, steps_for
 from services.db import artifacts, capture, runs
 from services.db.enums import (
     ArtifactKind,

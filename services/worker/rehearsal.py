@@ -23,8 +23,8 @@ from sqlalchemy.exc import SQLAlchemyError
 
 from pipeline.config import CameraSelection, RunConfig
 from pipeline.errors import PipelineError
+from pipeline.run.steps import role, steps_for
 from pipeline.stage_configs import DEFAULT_ENHANCER
-from pipeline.steps import role, steps_for
 from services.db import accounts, capture, runs, subjects
 from services.db.base import Base
 from services.db.engine import dispose_engines, get_engine, session_scope
@@ -36,6 +36,7 @@ from services.worker import tasks
 from services.worker.context import RunContext
 from services.worker.queues import TaskName, task_name
 from services.worker.records import StaticPending, StepNotReady
+from services.worker.session_scaling import TrialsPending
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +64,7 @@ REHEARSAL_ERRORS = (
     StorageError,
     PipelineError,
     StaticPending,
+    TrialsPending,
     StepNotReady,
     OSError,
 )
@@ -78,15 +80,26 @@ class _Task:
         return StepNotReady("the rehearsal does not retry")
 
 
+#: What each step "returns" in a rehearsal: the fields the report's schema types
+#: (pipeline.report), so that finalize writes a report that validates, as a real run's does.
+_RESULTS: dict[TaskName, dict[str, Any]] = {
+    TaskName.POSE: {"frames": 0, "fps": None, "source": "rehearsal", "layout": "body-25"},
+    TaskName.TRIANGULATION: {"frames": 0, "fps": 60.0, "first_frame": {}, "sync_method": "none"},
+    # run_step records the enhancer the step names
+    TaskName.ENHANCEMENT: {"model": DEFAULT_ENHANCER, "version": "rehearsal"},
+    TaskName.SCALING: {"scaled_on": {}},
+    TaskName.IK: {"frames": 0, "marker_rms_mm": {"mean": 0.0, "max": 0.0}},
+    # and the trust the step states: none, as when off
+    TaskName.UNCERTAINTY: {"mode": "off"},
+}
+
+
 def _touch_outputs(ctx: RunContext, name: TaskName, camera: str | None, _: Path | None) -> dict:
     for out in tasks.outputs(ctx, name, camera):
         out.path.parent.mkdir(parents=True, exist_ok=True)
         out.path.touch()
-    if name == TaskName.ENHANCEMENT:  # run_step records the enhancer the step names
-        return {"model": DEFAULT_ENHANCER, "version": "rehearsal"}
-    if name == TaskName.UNCERTAINTY:  # and the trust the step states: none, as when off
-        return {"mode": "off"}
-    return {}
+    result = dict(_RESULTS.get(name, {}))
+    return {**result, "camera": camera} if camera is not None else result
 
 
 def _seed(url: str, store: LocalArtifactStore) -> list[tuple[int, TrialKind]]:

@@ -3,7 +3,7 @@
 A task re-reads the run from the database (`context.load_run_context`), skips itself when its
 step is already done and its artifacts exist (a retry, a redelivery after a crash), calls the
 step's function, copies the step's files to their artifact keys, and records the step. The
-tasks, their outputs and requirements come from the steps' table (`pipeline.steps`).
+tasks, their outputs and requirements come from the steps' table (`pipeline.run.steps`).
 
 Failures: a `PipelineError` (the user's data) fails the step with its message, the run and the
 trial, keeps earlier steps' artifacts and stops the chain, with no retry. Transient errors (the
@@ -20,6 +20,7 @@ import os
 import socket
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -29,12 +30,13 @@ from celery.signals import worker_init, worker_process_init
 from kombu.exceptions import OperationalError as KombuOperationalError
 from sqlalchemy.exc import OperationalError, SQLAlchemyError
 
-from pipeline import process
 from pipeline.errors import PipelineError
-from pipeline.steps import Step, StepInputs, by_name
+from pipeline.report import report_versions, step_entry, trial_report
+from pipeline.run import process
+from pipeline.run.steps import Step, StepInputs, by_name
 from pipeline.uncertainty.flags import trust_summary
 from services.db.engine import dispose_engines, session_scope
-from services.db.enums import ArtifactKind, StepName
+from services.db.enums import ArtifactKind, StepName, TrialKind
 from services.path_redaction import redact_paths, redact_tree
 from services.settings import Settings, get_settings
 from services.storage import ArtifactStore, LocalArtifactStore
@@ -43,6 +45,7 @@ from services.worker.app import THREAD_ENV, get_worker_settings
 from services.worker.context import RunContext, load_run_context
 from services.worker.queues import STEP_OF, STEPS_OF, TIME_LIMITS, TaskName
 from services.worker.records import Output, StaticPending, StepNotReady
+from services.worker.session_scaling import TrialsPending, session_scaling_trials
 
 log = logging.getLogger(__name__)
 
@@ -96,6 +99,8 @@ def failure_message(name: TaskName, exc: BaseException) -> str:
         return str(exc)
     if isinstance(exc, StaticPending):
         return f"{exc}, and IK waited as long as it may; process the static trial first"
+    if isinstance(exc, TrialsPending):
+        return f"{exc}, and waited as long as it may; process those trials again"
     if isinstance(exc, SoftTimeLimitExceeded):
         return (
             f"{step} ran longer than its {limits.soft_s} s limit and was stopped; split the "
@@ -114,7 +119,7 @@ class StepTask(Task):
     acks_late = True
     reject_on_worker_lost = True
     # Expected failures: the worker logs them without a traceback (the step records why).
-    throws = (PipelineError, StaticPending)
+    throws = (PipelineError, StaticPending, TrialsPending)
     autoretry_for = TRANSIENT_ERRORS
     retry_backoff = 2
     retry_backoff_max = 60
@@ -124,7 +129,7 @@ class StepTask(Task):
     def on_failure(self, exc: Exception, task_id: str, args: Any, kwargs: Any, einfo: Any) -> None:
         run_id = args[0] if args else kwargs.get("run_id")
         name = TaskName(self.name)
-        if not isinstance(exc, PipelineError | StaticPending):
+        if not isinstance(exc, PipelineError | StaticPending | TrialsPending):
             log.error("%s[%s] for run %s failed: %r", self.name, task_id, run_id, exc)
         settings = get_settings()
         message = failure_message(name, exc)
@@ -183,7 +188,9 @@ REQUIRES: dict[TaskName, tuple[StepName, ...]] = {
 
 
 def _compute(ctx: RunContext, name: TaskName, camera: str | None, model: Path | None) -> dict:
-    inputs = StepInputs(ctx.session, ctx.trial, ctx.out, ctx.config, camera, model)
+    inputs = StepInputs(
+        ctx.session, ctx.trial, ctx.out, ctx.config, camera, model, ctx.scaling_trials
+    )
     return STEP_OF[name].run(inputs)
 
 
@@ -231,14 +238,16 @@ def run_step(
             raise StepNotReady(f"run {run_id}: not every camera's 2D keypoints are in yet")
         if not records.steps_done(db, run_id, REQUIRES.get(name, ())):
             raise StepNotReady(f"run {run_id}: {name.value} needs {REQUIRES[name]} done first")
-        if step.needs_model:
-            try:
+        try:
+            if step.needs_model:
                 model = records.static_model(db, store, ctx)
-            except StaticPending as exc:
-                wait = get_worker_settings()
-                raise task.retry(
-                    exc=exc, countdown=wait.static_wait_s, max_retries=wait.static_wait_tries
-                ) from exc
+            if step.per_session and ctx.kind == TrialKind.DYNAMIC:
+                ctx = replace(ctx, scaling_trials=session_scaling_trials(db, store, ctx))
+        except (StaticPending, TrialsPending) as exc:
+            wait = get_worker_settings()
+            raise task.retry(
+                exc=exc, countdown=wait.static_wait_s, max_retries=wait.static_wait_tries
+            ) from exc
         stem = step.name
         if camera is not None:
             stem = f"{stem}-cam{ctx.camera_index[camera]}"
@@ -249,8 +258,10 @@ def run_step(
     result = compute(ctx, name, camera, model)
     seconds = time.perf_counter() - start
     stored = [(o, store.put_file(o.key, o.path)) for o in outs]
+    entry = step_entry(step.name, camera)  # the report's key (pipeline.report)
     records.write_json(
-        records.work_dir(ctx) / "steps" / f"{stem}.json", {"result": result, "seconds": seconds}
+        records.work_dir(ctx) / "steps" / f"{stem}.json",
+        {"entry": entry, "result": result, "seconds": seconds},
     )
     with session_scope(url) as db:
         if step.per_camera:
@@ -266,28 +277,34 @@ def run_step(
     return {"run_id": run_id, "task": name.value, "camera": camera, "seconds": seconds}
 
 
-def _report(ctx: RunContext, run: dict[str, Any], seconds: dict[str, Any]) -> dict[str, Any]:
-    import opensim
-
-    steps_dir = records.work_dir(ctx) / "steps"
-    steps = {p.stem: json.loads(p.read_text())["result"] for p in sorted(steps_dir.glob("*.json"))}
-    return {
-        "trial": ctx.trial_name,
-        "trial_id": ctx.trial_id,
-        "run_id": ctx.run_id,
-        "kind": ctx.kind.value,
-        "status": "done",
-        "steps": steps,
-        "seconds": seconds,
-        "versions": {
-            "markerflow": run["pipeline_version"],
-            "opensim": opensim.__version__,
-            **process.ALGORITHMS,
-            "models": run["model_versions"],
-        },
-        "config": ctx.config.to_dict(),
-        "settings": run["settings"],
-    }
+def _report(ctx: RunContext, run: dict[str, Any]) -> dict[str, Any]:
+    """The run's report (pipeline.report), from each step's result file: the same schema and
+    keys as `markerflow process` writes."""
+    done = []
+    for path in sorted((records.work_dir(ctx) / "steps").glob("*.json")):
+        doc = json.loads(path.read_text())
+        camera = doc["result"].get("camera") if path.stem.startswith("pose-") else None
+        # A step finished before files named their entry: pose-cam<i> holds its camera.
+        doc.setdefault("entry", step_entry("pose", camera) if camera else path.stem)
+        done.append(doc)
+    results = {d["entry"]: d["result"] for d in done}
+    asked = run["model_versions"].get("enhancer")
+    return trial_report(
+        trial=ctx.trial_name,
+        kind=ctx.kind.value,
+        results=results,
+        seconds={d["entry"]: d["seconds"] for d in done},
+        versions=report_versions(
+            run["pipeline_version"],
+            process.ALGORITHMS,
+            results,
+            asked["name"] if isinstance(asked, dict) else ctx.config.enhancer.model,
+            ctx.config.pose.model,
+        ),
+        config=ctx.config.to_dict(),
+        resources={"ik_workers": ctx.config.ik_workers},
+        service={"trial_id": ctx.trial_id, "run_id": ctx.run_id},
+    ).document()
 
 
 def finalize_run(task: Task, run_id: int, *, where: Where | None = None) -> dict:
@@ -305,14 +322,9 @@ def finalize_run(task: Task, run_id: int, *, where: Where | None = None) -> dict
             raise StepNotReady(f"run {run_id}: not every step is done yet")
         records.touch_worker(db, run_id, worker=_worker_id(task))
         run = records.require_run(db, run_id)
-        seconds = {s.name.value: s.seconds for s in run.steps if s.name in needed}
-        meta = {
-            "pipeline_version": run.pipeline_version,
-            "model_versions": run.model_versions,
-            "settings": run.settings,
-        }
+        meta = {"pipeline_version": run.pipeline_version, "model_versions": run.model_versions}
     out = records.output(ctx, records.work_dir(ctx) / "report.json", ArtifactKind.REPORT_JSON)
-    records.write_json(out.path, redact_tree(_report(ctx, meta, seconds), settings))
+    records.write_json(out.path, redact_tree(_report(ctx, meta), settings))
     obj = store.put_file(out.key, out.path)
     with session_scope(url) as db:
         if records.run_is_finished(db, run_id):

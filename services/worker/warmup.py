@@ -28,8 +28,8 @@ from services.worker.celery_dispatcher import PUBLISH_ERRORS
 
 log = logging.getLogger(__name__)
 
-#: Modules the steps import on their first call (pipeline.steps keeps them lazy for the API).
-STEP_MODULES = ("pipeline.process", "pipeline.pose.trial_keypoints")
+#: Modules the steps import on their first call (pipeline.run.steps keeps them lazy for the API).
+STEP_MODULES = ("pipeline.run.process", "pipeline.run.pose_step")
 #: A task id nobody uses: reading its state opens the result backend's connection.
 PROBE_TASK_ID = "markerflow-warm-up"
 

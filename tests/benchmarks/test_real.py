@@ -41,6 +41,7 @@ def test_every_enhancer_reports_pairs_pose_and_its_distance_to_v03(tmp_path) -> 
     result = run(session, tmp_path / "runs", [V03, "markerflow-lstm"], pose=PoseChoice("auto"))
     assert result["default_enhancer"] == V03 and result["pose_model"] == "auto"
     assert set(result["enhancers"]) == {V03, "markerflow-lstm"}
+    assert set(result["pose"]) == set(result["cameras"])  # the report's steps.pose, per camera
     for cam, stats in result["pose"].items():
         assert stats["frames"] > 0 and stats["fps"] > 0, cam
         assert 0.9 <= stats["detected_fraction"] <= 1.0

@@ -135,3 +135,15 @@ def upload_session_via_api(stack: Stack, synthetic: SyntheticSession) -> dict[st
                     response = api.put(url, files={"file": (f"{camera}.mp4", fh, "video/mp4")})
                     assert response.status_code == 201, response.text
     return ids
+
+
+def scrub_to(page: Any, frame: int) -> None:
+    """Move the trial page's scrub bar to ``frame``, as a user's drag does."""
+    page.evaluate(
+        """(frame) => {
+          const scrub = document.querySelector('#scrub');
+          scrub.value = String(frame);
+          scrub.dispatchEvent(new Event('input'));
+        }""",
+        frame,
+    )

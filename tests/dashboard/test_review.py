@@ -14,6 +14,7 @@ import pytest
 
 from pipeline.stage_configs import DEFAULT_ENHANCER
 from pipeline.synthetic.sessions import SyntheticSession
+from tests.c3d_reader import read_back
 from tests.dashboard.conftest import Stack
 from tests.dashboard.helpers import (
     PROCESS_TIMEOUT_S,
@@ -135,6 +136,12 @@ def test_upload_process_review_compare_download(
     values = [float(text.split()[0]) for text in rms]
     assert values and max(values) > 0.01, rms  # 4 Hz vs 12 Hz must differ somewhere
     assert page.locator("#angles path.trace.dashed").count() >= 10
+    # the two runs' skeletons, overlaid: the second in its own colour
+    both = "() => window.__skeleton?.roles().length === 2 && window.__skeleton.loaded('b')"
+    page.wait_for_function(both, timeout=UI_TIMEOUT_MS)
+    ids = sorted(int(i) for i in runs.evaluate_all("els => els.map(e => e.dataset.runId)"))
+    assert page.evaluate("() => ['a', 'b'].map((r) => window.__skeleton.runId(r))") == ids
+    assert page.evaluate("() => window.__skeleton.meshCount('b')") > 0
     page.screenshot(path=artifacts_dir / "07-compare.png", full_page=True)
 
     # 7) downloads: a TRC from the panel, and the session zip
@@ -142,6 +149,10 @@ def test_upload_process_review_compare_download(
         page.click("button[data-download=markers_trc]")
     trc = Path(download_info.value.path()).read_text()
     assert trc.startswith("PathFileType") and "r_knee_study" in trc
+    with page.expect_download() as download_info:
+        page.click("button[data-download=markers_c3d]")
+    labels, rate, *_ = read_back(Path(download_info.value.path()))
+    assert "r_knee_study" in labels and rate > 0  # read by the `c3d` package, not ezc3d
     with page.expect_download() as download_info:
         page.click("#session-zip")
     zip_path = artifacts_dir / "session.zip"

@@ -24,6 +24,7 @@ from tests.dashboard.helpers import (
     UI_TIMEOUT_MS,
     run_failures,
     script_errors,
+    scrub_to,
     sign_in,
     upload_session_via_api,
     wait_run_status,
@@ -128,14 +129,7 @@ def _check_overlay_on_disks(page: Any, camera: str, keypoints: list[Any], frame:
 
 
 def _scrub_to(page: Any, frame: int) -> None:
-    page.evaluate(
-        """(frame) => {
-          const scrub = document.querySelector('#scrub');
-          scrub.value = String(frame);
-          scrub.dispatchEvent(new Event('input'));
-        }""",
-        frame,
-    )
+    scrub_to(page, frame)
     page.wait_for_function(CAMERAS_READY, timeout=UI_TIMEOUT_MS)
 
 

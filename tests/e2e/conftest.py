@@ -26,7 +26,10 @@ import pytest
 import redis
 
 from pipeline.io.mot import read_mot
+from pipeline.io.trc import read_trc
+from pipeline.markers import KEYPOINTS
 from pipeline.metrics import kinematic_error
+from pipeline.report import read_report
 from pipeline.synthetic.sessions import SessionConfig, truth_kinematics, write_session
 from services.client import Client
 from services.db import accounts
@@ -35,6 +38,7 @@ from services.db.migrate import upgrade_head
 from services.processes import LoggedProcess, free_port
 from services.settings import Settings
 from services.worker.embedded import worker_command, worker_env
+from tests.c3d_reader import read_back
 from tests.scratch_db import scratch_database
 
 SECRET = "e2e-tests-secret-value-not-the-default"
@@ -226,11 +230,24 @@ ZIP_MEMBERS = (
     "CalibrationData/calibration.json",
     "manifest.json",
     "MarkerData/squat.trc",
+    "MarkerData/squat.c3d",
     "MarkerData/squat_keypoints.trc",
     "OpenSimData/Kinematics/squat.mot",
     "Reports/squat_report.json",
     "Reports/static_report.json",
 )
+
+
+def check_c3d_matches_trc(c3d_path: Path, trc_path: Path) -> None:
+    """The run's markers.c3d, read by the `c3d` package (not ezc3d, which wrote it), holds
+    markers.trc's labels, rate and seen points (within 1e-6 m), its gaps as invalid points."""
+    trc = read_trc(trc_path)
+    labels, rate, _, points, residuals, units = read_back(c3d_path)
+    assert units == "mm" and labels == trc.names and rate == trc.rate_hz
+    assert len(labels) > len(KEYPOINTS)  # the enhanced markers and the keypoints
+    seen = np.isfinite(trc.positions).all(axis=2)
+    np.testing.assert_array_equal(residuals >= 0, seen)
+    np.testing.assert_allclose(points[seen] / 1000.0, trc.positions[seen], atol=1e-6)
 
 
 def full_flow(stack: E2EStack, root: Path, out: Path) -> dict[str, float]:
@@ -249,8 +266,11 @@ def full_flow(stack: E2EStack, root: Path, out: Path) -> dict[str, float]:
         squat_run = by_trial[trials["squat"]]
         files = api.download_run(squat_run["id"], out / "squat")
         assert {"kinematics_mot", "report_json", "markers_trc", "keypoints_trc"} <= set(files)
+        check_c3d_matches_trc(files["markers_c3d"], files["markers_trc"])
         report = json.loads(files["report_json"].read_text())
-        assert report["status"] == "done" and report["run_id"] == squat_run["id"]
+        assert report["status"] == "done" and report["service"]["run_id"] == squat_run["id"]
+        # the API serves the same report, typed by the one schema
+        assert read_report(api.run_report(squat_run["id"])) == read_report(report)
         errors = joint_angle_error(root / "truth" / "squat", report, files["kinematics_mot"])
         assert np.isfinite(errors["rot_mean_deg"])
         assert errors["rot_mean_deg"] < MAX_ROT_MEAN_DEG, errors
@@ -263,5 +283,6 @@ def full_flow(stack: E2EStack, root: Path, out: Path) -> dict[str, float]:
             assert (
                 zf.read("OpenSimData/Kinematics/squat.mot") == files["kinematics_mot"].read_bytes()
             )
+            assert zf.read("MarkerData/squat.c3d") == files["markers_c3d"].read_bytes()
             assert all(not n.startswith("/") and ".." not in n.split("/") for n in names)
     return errors

@@ -19,6 +19,7 @@ import pytest
 
 from models.registry import load_registry
 from pipeline.io.mot import read_mot
+from pipeline.report import read_report
 from services.cli.sample_cmd import DEMO_ENTRY, build_pose2sim_demo
 from services.processes import LoggedProcess, free_port
 from services.settings import Settings
@@ -118,18 +119,20 @@ def test_the_real_demo_through_the_api(
         served = api.request("GET", f"/runs/{run['id']}/keypoints-2d").json()["cameras"]
         (real_stack.tmp / "token.txt").write_text(token)  # for a look at the dashboard
 
-    report = json.loads(files["report_json"].read_text())
-    for cam in t["videos"]:
-        pose = report["steps"][f"pose-cam{list(t['videos']).index(cam)}"]
-        assert pose["frames"] == FRAMES and pose["layout"] == "blazepose-33"
-        assert pose["source"].startswith("blazepose") and "SmallToe" in pose["source"]
-        assert "derived" in pose["source"]
-    height = report["steps"]["enhancement"]["subject_height"]
+    report = read_report(files["report_json"])
+    assert set(report.steps.pose) == set(t["videos"])
+    for pose in report.steps.pose.values():
+        assert pose.frames == FRAMES and pose.layout == "blazepose-33"
+        assert pose.source.startswith("blazepose") and "SmallToe" in pose.source
+        assert "derived" in pose.source
+    height = report.step("enhancement")["subject_height"]
     assert height["source"] == "estimated"
     assert HEIGHT_RANGE_M[0] <= height["height_m"] <= HEIGHT_RANGE_M[1], height
-    assert report["steps"]["scaling"]["scaled_on"]["kind"] == "dynamic"
+    assert report.steps.scaling and report.steps.scaling.scaled_on["kind"] == "dynamic"
+    assert report.service and report.service.run_id == run["id"]
 
-    first = report["steps"]["triangulation"]["first_frame"]
+    assert report.steps.triangulation and report.steps.ik
+    first = report.steps.triangulation.first_frame
     assert [c["camera"] for c in served] == list(t["videos"])
     for cam in served:
         assert cam["first_frame"] == first[cam["camera"]] and len(cam["keypoints"]) == FRAMES
@@ -142,7 +145,7 @@ def test_the_real_demo_through_the_api(
 
     mot = read_mot(files["kinematics_mot"])
     assert np.isfinite(mot.values).all()
-    assert mot.values.shape[0] == report["steps"]["ik"]["frames"]
+    assert mot.values.shape[0] == report.steps.ik.frames
     assert mot.values.shape[0] >= 0.9 * FRAMES
     peaks = []
     for side in ("r", "l"):
@@ -153,4 +156,4 @@ def test_the_real_demo_through_the_api(
         peaks.append(knee.max())
     assert max(peaks) > MIN_PEAK_FLEXION_DEG, peaks
     # The IK fits the enhanced markers to within a few cm (here ~21 mm mean).
-    assert report["steps"]["ik"]["marker_rms_mm"]["mean"] < MAX_MARKER_RMS_MM
+    assert report.steps.ik.marker_rms_mm.mean < MAX_MARKER_RMS_MM

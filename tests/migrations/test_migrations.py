@@ -15,12 +15,13 @@ from sqlalchemy import inspect, text
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from pipeline.run.steps import recorded_steps
 from services.db import tables  # noqa: F401  (registers the tables)
 from services.db.accounts import create_user
 from services.db.base import Base
 from services.db.capture import create_session, create_trial
 from services.db.engine import make_engine
-from services.db.enums import TrialKind
+from services.db.enums import StepName, TrialKind
 from services.db.migrate import ALEMBIC_INI, alembic_config, downgrade, upgrade_head
 from services.db.runs import create_run
 from services.db.subjects import create_subject
@@ -60,6 +61,42 @@ def test_migrated_schema_matches_the_models(empty_database_url: str) -> None:
         with engine.connect() as conn:
             context = MigrationContext.configure(conn, opts={"compare_type": True})
             assert compare_metadata(context, Base.metadata) == []
+    finally:
+        engine.dispose()
+
+
+def test_the_step_columns_accept_exactly_the_tables_steps(empty_database_url: str) -> None:
+    """StepName is the steps' table's (pipeline.run.steps); the migrated CHECK constraints must say
+    the same. A step added to the table fails here until a migration adds it."""
+    assert [s.value for s in StepName] == list(recorded_steps())
+    upgrade_head(empty_database_url)
+    engine = make_engine(empty_database_url)
+    try:
+        with Session(engine) as db:
+            user = create_user(db, email="steps@example.org")
+            subject = create_subject(db, owner_id=user.id, name="S", height_m=1.7, mass_kg=70)
+            session = create_session(db, owner_id=user.id, subject_id=subject.id)
+            trial = create_trial(db, session, name="walk", kind=TrialKind.DYNAMIC)
+            run = create_run(db, trial, pipeline_version="0", model_versions={}, settings={})
+            db.commit()  # one run_steps row per StepName: each passes the CHECK
+            assert [s.name for s in run.steps] == list(StepName)
+            run_id = run.id
+        for column, insert in (
+            (
+                "run_steps.name",
+                "INSERT INTO run_steps (run_id, name, status, progress_pct, "
+                "attempts, updated_at) VALUES (:run, :name, 'pending', 0, 0, CURRENT_TIMESTAMP)",
+            ),
+            (
+                "artifacts.step",
+                "INSERT INTO artifacts (run_id, step, kind, storage_key, "
+                "size_bytes, sha256, created_at) VALUES (:run, :name, 'report_json', 'k', 1, "
+                "'0', CURRENT_TIMESTAMP)",
+            ),
+        ):
+            with engine.connect() as conn, pytest.raises(IntegrityError, match="(?i)check"):
+                conn.execute(text(insert), {"run": run_id, "name": "not_a_step"})
+                pytest.fail(f"{column} took a step the table does not have")
     finally:
         engine.dispose()
 

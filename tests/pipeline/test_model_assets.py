@@ -3,7 +3,7 @@
 import pytest
 
 from models.registry import RegistryError, load_registry
-from pipeline.enhancer import load_enhancer
+from pipeline.enhancement.enhancer import load_enhancer
 from pipeline.errors import ModelAssetError, PipelineError
 from pipeline.model_assets import registry_errors
 

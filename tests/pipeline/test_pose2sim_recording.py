@@ -14,7 +14,7 @@ import pytest
 from benchmarks.pose2sim_run import _body25, _calib_toml
 from pipeline.config import RunConfig
 from pipeline.io.mot import read_mot
-from pipeline.process import process_session
+from pipeline.run.process import process_session
 from pipeline.session import load_session
 from pipeline.synthetic.faults import Faults, write_fault_session
 

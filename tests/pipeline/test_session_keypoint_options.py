@@ -12,7 +12,7 @@ from pipeline.errors import PipelineError, SessionError
 from pipeline.pose.keypoint_files import read_keypoints_npz, write_keypoints_npz
 from pipeline.pose.layouts import HALPE_26
 from pipeline.pose.result import PoseResult
-from pipeline.pose.trial_keypoints import step_pose
+from pipeline.run.pose_step import step_pose
 from pipeline.session import load_session
 
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from pipeline.gaps import fill_short_gaps
+from pipeline.filtering.gaps import fill_short_gaps
 from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS, indices
 from training.augment import (
     PARTS,

@@ -1,4 +1,5 @@
-"""ONNX export: equal to PyTorch with a dynamic time axis; runs through pipeline.enhancer."""
+"""ONNX export: equal to PyTorch with a dynamic time axis; runs through
+pipeline.enhancement.enhancer."""
 
 from pathlib import Path
 
@@ -6,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-import pipeline.enhancer as enhancer_module
+import pipeline.enhancement.enhancer as enhancer_module
 from models.registry import parse_manifest
-from pipeline.enhancer import enhance
+from pipeline.enhancement.enhancer import enhance
 from pipeline.markers import ANATOMICAL_MARKERS
 from pipeline.stage_configs import EnhancerConfig
 from pipeline.synthetic.trials import synthesize_trial

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, status
 from fastapi.responses import FileResponse
 
-from services.api.deps import OwnedArtifact, OwnedRun, SessionDep, StoreDep, db_call
+from services.api.deps import DbSessionDep, OwnedArtifact, OwnedRun, StoreDep, db_call
 from services.api.errors import ApiError
 from services.api.schemas.artifacts import ArtifactPublic
 from services.api.schemas.common import Page
@@ -25,7 +25,7 @@ MEDIA_TYPES = {
 
 @router.get("/runs/{run_id}/artifacts", response_model=Page[ArtifactPublic])
 async def list_run_artifacts(
-    request: Request, run: OwnedRun, db: SessionDep
+    request: Request, run: OwnedRun, db: DbSessionDep
 ) -> Page[ArtifactPublic]:
     rows = await db_call(request, artifacts.list_artifacts, db, run_id=run.id)
     data = [ArtifactPublic.model_validate(a) for a in rows]

@@ -15,10 +15,11 @@ from sqlalchemy.orm import Session
 
 from services.api.deps import (
     CurrentUser,
+    DbSessionDep,
     DispatcherDep,
     Paging,
     PagingDep,
-    SessionDep,
+    StoreDep,
     VisibleBatch,
     db_call,
     require_admin_for,
@@ -105,7 +106,11 @@ def matching_trials(db: Session, f: BatchFilter, owner_id: int | None) -> list[T
 
 @router.post("", response_model=BatchCreated, status_code=status.HTTP_201_CREATED)
 def create_batch(
-    body: BatchCreate, user: CurrentUser, db: SessionDep, dispatcher: DispatcherDep
+    body: BatchCreate,
+    user: CurrentUser,
+    db: DbSessionDep,
+    store: StoreDep,
+    dispatcher: DispatcherDep,
 ) -> BatchCreated:
     """Queue a new run for every ready trial the filter matches. `filter.enhancer` matches
     trials with any run made with that enhancer; `all_users` (admins) looks past ownership."""
@@ -153,7 +158,9 @@ def create_batch(
             skipped.append(SkippedTrial(trial_id=trial.id, reason=reason))
             continue
         queued.append(
-            queue_trial(db, trial, settings=settings, model_versions=versions, batch_id=batch.id)
+            queue_trial(
+                db, store, trial, settings=settings, model_versions=versions, batch_id=batch.id
+            )
         )
     if not queued:
         reasons = "; ".join(s.reason for s in skipped[:5]) or "no trial matches"
@@ -179,7 +186,7 @@ def _page(db: Session, user: User, paging: Paging, all_users: bool) -> Page[Batc
 async def list_batches(
     request: Request,
     user: CurrentUser,
-    db: SessionDep,
+    db: DbSessionDep,
     paging: PagingDep,
     all_users: Annotated[bool, Query(description="admins only: every user's batches")] = False,
 ) -> Page[BatchPublic]:
@@ -189,6 +196,6 @@ async def list_batches(
 
 
 @router.get("/{batch_id}", response_model=BatchPublic)
-async def read_batch(request: Request, batch: VisibleBatch, db: SessionDep) -> BatchPublic:
+async def read_batch(request: Request, batch: VisibleBatch, db: DbSessionDep) -> BatchPublic:
     """The batch with its runs counted by status."""
     return BatchPublic(**await db_call(request, _public, db, batch))

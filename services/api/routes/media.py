@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
-import json
+import logging
 import re
 import time
 from dataclasses import dataclass
@@ -28,12 +28,13 @@ from sqlalchemy.orm import Session
 from pipeline.errors import KeypointFileError
 from pipeline.markers import KEYPOINTS
 from pipeline.pose.keypoint_files import read_keypoints_npz
+from pipeline.report import ReportError, read_report
 from services.api.calibration_check import camera_names
 from services.api.deps import (
+    DbSessionDep,
     OwnedRun,
     OwnedTrial,
     PathId,
-    SessionDep,
     SettingsDep,
     StoreDep,
     get_db,
@@ -49,6 +50,7 @@ from services.settings import Settings
 from services.storage import ArtifactStore
 
 router = APIRouter(tags=["media"])
+log = logging.getLogger(__name__)
 
 #: How long a signed video URL stays valid; the dashboard fetches new ones when a link lapses.
 VIDEO_URL_TTL_S = 15 * 60
@@ -77,7 +79,7 @@ def _videos(db: Session, trial: Trial) -> list[Upload]:
 
 @router.get("/trials/{trial_id}/videos", response_model=Page[TrialVideo])
 def list_trial_videos(
-    request: Request, trial: OwnedTrial, db: SessionDep, settings: SettingsDep
+    request: Request, trial: OwnedTrial, db: DbSessionDep, settings: SettingsDep
 ) -> Page[TrialVideo]:
     """The trial's uploaded videos, one per camera in calibration order, each with a signed
     URL a <video> element can stream."""
@@ -231,17 +233,18 @@ def _first_frames(store: ArtifactStore, report: Artifact | None) -> dict[str, in
     if report is None or not store.exists(report.storage_key):
         return {}
     try:
-        doc = json.loads(store.path_for(report.storage_key).read_text())
-    except (OSError, ValueError):
+        tri = read_report(store.path_for(report.storage_key)).steps.triangulation
+    except ReportError as exc:
+        # the keypoints do not depend on the report: served, without the sync trim
+        log.warning("run %s: no sync trim for its 2D keypoints: %s", report.run_id, exc)
         return {}
-    found = doc.get("steps", {}).get("triangulation", {}).get("first_frame", {})
-    return {str(k): int(v) for k, v in found.items()} if isinstance(found, dict) else {}
+    return dict(tri.first_frame) if tri else {}
 
 
 @router.get("/runs/{run_id}/keypoints-2d", response_model=RunKeypoints2D)
 def read_run_keypoints_2d(
     run: OwnedRun,
-    db: SessionDep,
+    db: DbSessionDep,
     store: StoreDep,
     camera: Annotated[str | None, Query(max_length=64, description="one camera only")] = None,
 ) -> RunKeypoints2D:

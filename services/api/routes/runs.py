@@ -8,14 +8,16 @@ from fastapi import APIRouter, Body, Query, Request, status
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from pipeline.report import TrialReport, read_report
 from services.api.deps import (
     CurrentUser,
+    DbSessionDep,
     DispatcherDep,
     OwnedRun,
     OwnedSession,
     OwnedTrial,
     PagingDep,
-    SessionDep,
+    StoreDep,
     db_call,
 )
 from services.api.errors import ApiError
@@ -32,8 +34,9 @@ from services.api.processing import (
 from services.api.schemas.common import CreatedAfter, CreatedBefore, Page, QueryId
 from services.api.schemas.runs import RunOverrides, RunPublic, RunQueued
 from services.db import runs
-from services.db.enums import RunStatus
-from services.db.tables import Run, Trial
+from services.db.enums import ArtifactKind, RunStatus
+from services.db.tables import Artifact, Run, Trial
+from services.storage import ArtifactStore
 
 router = APIRouter(tags=["runs"])
 
@@ -44,25 +47,29 @@ def _queued(run: Run, task_id: str) -> RunQueued:
     return RunQueued(**RunPublic.model_validate(run).model_dump(), task_id=task_id)
 
 
-def _queue(db: Session, trial: Trial, overrides: RunOverrides) -> Run:
+def _queue(db: Session, store: ArtifactStore, trial: Trial, overrides: RunOverrides) -> Run:
     settings, model_versions = resolve_settings(overrides, session_cameras(trial))
     lock_trial(db, trial)
     reason = not_ready_reason(db, trial, settings["selection"]["cameras"])
     if reason is not None:
         raise ApiError(status.HTTP_409_CONFLICT, "status", reason)
     require_models(db, trial, settings)
-    return queue_trial(db, trial, settings=settings, model_versions=model_versions)
+    return queue_trial(db, store, trial, settings=settings, model_versions=model_versions)
 
 
 @router.post(
     "/trials/{trial_id}/process", response_model=RunQueued, status_code=status.HTTP_202_ACCEPTED
 )
 def process_trial(
-    trial: OwnedTrial, db: SessionDep, dispatcher: DispatcherDep, body: OverridesBody = None
+    trial: OwnedTrial,
+    db: DbSessionDep,
+    store: StoreDep,
+    dispatcher: DispatcherDep,
+    body: OverridesBody = None,
 ) -> RunQueued:
     """Queue a new run of the trial (made its current run now; older runs are kept).
     409 while the trial is queued or processing, or lacks an upload for a camera."""
-    run = _queue(db, trial, body or RunOverrides())
+    run = _queue(db, store, trial, body or RunOverrides())
     db.commit()
     task_ids = dispatch_runs(db, dispatcher, [run])
     return _queued(run, task_ids[run.id])
@@ -74,7 +81,11 @@ def process_trial(
     status_code=status.HTTP_202_ACCEPTED,
 )
 def process_session(
-    session: OwnedSession, db: SessionDep, dispatcher: DispatcherDep, body: OverridesBody = None
+    session: OwnedSession,
+    db: DbSessionDep,
+    store: StoreDep,
+    dispatcher: DispatcherDep,
+    body: OverridesBody = None,
 ) -> Page[RunQueued]:
     """Queue a run of every trial of the session, or none (409) if any trial is not ready."""
     overrides = body or RunOverrides()
@@ -85,7 +96,7 @@ def process_session(
         raise ApiError(
             status.HTTP_409_CONFLICT, "session_id", f"session {session.id} has no trials"
         )
-    queued = [_queue(db, trial, overrides) for trial in trials]
+    queued = [_queue(db, store, trial, overrides) for trial in trials]
     db.commit()
     task_ids = dispatch_runs(db, dispatcher, queued)
     data = [_queued(run, task_ids[run.id]) for run in queued]
@@ -96,7 +107,7 @@ def process_session(
 async def list_runs(
     request: Request,
     user: CurrentUser,
-    db: SessionDep,
+    db: DbSessionDep,
     paging: PagingDep,
     trial_id: Annotated[QueryId | None, Query()] = None,
     batch_id: Annotated[QueryId | None, Query()] = None,
@@ -128,12 +139,33 @@ async def read_run(run: OwnedRun) -> Run:
     return run
 
 
+@router.get(
+    "/runs/{run_id}/report",
+    response_model=TrialReport,
+    response_model_exclude_unset=True,  # the document as written, as the artifact holds it
+    responses={404: {"description": "the run has no report yet (it has not finished)"}},
+)
+def read_run_report(run: OwnedRun, db: DbSessionDep, store: StoreDep) -> TrialReport:
+    """The finished run's report (pipeline.report's one schema, as `markerflow process`
+    writes it): each step's result, seconds, versions and the whole config."""
+    key = db.scalar(
+        select(Artifact.storage_key).where(
+            Artifact.run_id == run.id, Artifact.kind == ArtifactKind.REPORT_JSON
+        )
+    )
+    if key is None or not store.exists(key):
+        raise ApiError(
+            status.HTTP_404_NOT_FOUND, "run_id", f"run {run.id} has no report yet ({run.status})"
+        )
+    return read_report(store.path_for(key))
+
+
 @router.get("/trials/{trial_id}/runs", response_model=Page[RunPublic])
 async def list_trial_runs(
     request: Request,
     trial: OwnedTrial,
     user: CurrentUser,
-    db: SessionDep,
+    db: DbSessionDep,
     paging: PagingDep,
     status_: Annotated[RunStatus | None, Query(alias="status")] = None,
     created_after: CreatedAfter = None,
@@ -153,7 +185,7 @@ async def list_trial_runs(
 
 
 @router.post("/runs/{run_id}/retry", response_model=RunQueued, status_code=status.HTTP_202_ACCEPTED)
-def retry_run(run: OwnedRun, db: SessionDep, dispatcher: DispatcherDep) -> RunQueued:
+def retry_run(run: OwnedRun, db: DbSessionDep, dispatcher: DispatcherDep) -> RunQueued:
     """Queue a failed run again with the same settings; the worker resumes from its first
     step that is not done. Only the trial's current run can be retried (409 otherwise)."""
     requeue(db, run)

@@ -12,9 +12,9 @@ from services.api.calibration_check import validate_calibration
 from services.api.cleanup import delete_prefix, session_prefix
 from services.api.deps import (
     CurrentUser,
+    DbSessionDep,
     OwnedSession,
     PagingDep,
-    SessionDep,
     StoreDep,
     db_call,
 )
@@ -34,7 +34,7 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
 async def list_sessions(
     request: Request,
     user: CurrentUser,
-    db: SessionDep,
+    db: DbSessionDep,
     paging: PagingDep,
     subject_id: Annotated[QueryId | None, Query()] = None,
     created_after: CreatedAfter = None,
@@ -55,7 +55,7 @@ async def list_sessions(
 
 
 @router.post("", response_model=SessionPublic, status_code=status.HTTP_201_CREATED)
-def create_session(body: SessionCreate, user: CurrentUser, db: SessionDep) -> Response:
+def create_session(body: SessionCreate, user: CurrentUser, db: DbSessionDep) -> Response:
     """The calibration, if given, is checked camera by camera (422 naming camera and field)."""
     calibration = None if body.calibration is None else validate_calibration(body.calibration)
     session = capture.create_session(
@@ -70,13 +70,13 @@ async def read_session(session: OwnedSession) -> CaptureSession:
 
 
 @router.patch("/{session_id}", response_model=SessionPublic)
-def update_session(body: SessionUpdate, session: OwnedSession, db: SessionDep) -> Response:
+def update_session(body: SessionUpdate, session: OwnedSession, db: DbSessionDep) -> Response:
     capture.set_calibration(db, session, validate_calibration(body.calibration))
     return commit_response(db, SessionPublic, session)
 
 
 @router.delete("/{session_id}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_session(session: OwnedSession, db: SessionDep, store: StoreDep) -> Response:
+def delete_session(session: OwnedSession, db: DbSessionDep, store: StoreDep) -> Response:
     """Deletes the session's trials, uploads, runs and files; refused while one is running."""
     busy = select(Trial.id).where(Trial.session_id == session.id, Trial.status.in_(BUSY))
     if db.scalar(select(exists(busy))):
@@ -95,7 +95,7 @@ def delete_session(session: OwnedSession, db: SessionDep, store: StoreDep) -> Re
     response_class=StreamingResponse,
     responses={200: {"content": {"application/zip": {}}}},
 )
-def download_session(session: OwnedSession, db: SessionDep, store: StoreDep) -> StreamingResponse:
+def download_session(session: OwnedSession, db: DbSessionDep, store: StoreDep) -> StreamingResponse:
     """A zip laid out like OpenCap's download, from each trial's current run:
     `MarkerData/<trial>.trc`, `MarkerData/<trial>_keypoints.trc`,
     `OpenSimData/Model/<trial>_scaled.osim`, `OpenSimData/Kinematics/<trial>.mot`,

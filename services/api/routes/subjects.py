@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response, status
 from sqlalchemy import exists, select
 
-from services.api.deps import CurrentUser, OwnedSubject, PagingDep, SessionDep, db_call
+from services.api.deps import CurrentUser, DbSessionDep, OwnedSubject, PagingDep, db_call
 from services.api.errors import ApiError
 from services.api.responses import commit_response
 from services.api.schemas.common import Page
@@ -18,7 +18,7 @@ router = APIRouter(prefix="/subjects", tags=["subjects"])
 
 @router.get("", response_model=Page[SubjectPublic])
 async def list_subjects(
-    request: Request, user: CurrentUser, db: SessionDep, paging: PagingDep
+    request: Request, user: CurrentUser, db: DbSessionDep, paging: PagingDep
 ) -> Page[SubjectPublic]:
     list_ = subjects.list_subjects
     page = await db_call(
@@ -28,7 +28,7 @@ async def list_subjects(
 
 
 @router.post("", response_model=SubjectPublic, status_code=status.HTTP_201_CREATED)
-def create_subject(body: SubjectCreate, user: CurrentUser, db: SessionDep) -> Response:
+def create_subject(body: SubjectCreate, user: CurrentUser, db: DbSessionDep) -> Response:
     subject = subjects.create_subject(db, owner_id=user.id, **body.model_dump())
     return commit_response(db, SubjectPublic, subject, status.HTTP_201_CREATED)
 
@@ -39,13 +39,13 @@ async def read_subject(subject: OwnedSubject) -> Subject:
 
 
 @router.patch("/{subject_id}", response_model=SubjectPublic)
-def update_subject(body: SubjectUpdate, subject: OwnedSubject, db: SessionDep) -> Response:
+def update_subject(body: SubjectUpdate, subject: OwnedSubject, db: DbSessionDep) -> Response:
     subjects.update_subject(db, subject, **body.model_dump(exclude_unset=True))
     return commit_response(db, SubjectPublic, subject)
 
 
 @router.delete("/{subject_id}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_subject(subject: OwnedSubject, db: SessionDep) -> Response:
+def delete_subject(subject: OwnedSubject, db: DbSessionDep) -> Response:
     """Refused (409) while sessions still belong to the subject."""
     if db.scalar(select(exists().where(CaptureSession.subject_id == subject.id))):
         raise ApiError(

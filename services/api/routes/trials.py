@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response, status
 
 from services.api.cleanup import delete_prefix
-from services.api.deps import CurrentUser, OwnedTrial, PagingDep, SessionDep, StoreDep, db_call
+from services.api.deps import CurrentUser, DbSessionDep, OwnedTrial, PagingDep, StoreDep, db_call
 from services.api.errors import ApiError, not_found
 from services.api.processing import BUSY
 from services.api.responses import commit_response
@@ -32,7 +32,7 @@ def _not_busy(trial: Trial) -> None:
 async def list_trials(
     request: Request,
     user: CurrentUser,
-    db: SessionDep,
+    db: DbSessionDep,
     paging: PagingDep,
     session_id: Annotated[QueryId | None, Query()] = None,
     status_: Annotated[TrialStatus | None, Query(alias="status")] = None,
@@ -57,7 +57,7 @@ async def list_trials(
 
 
 @router.post("", response_model=TrialPublic, status_code=status.HTTP_201_CREATED)
-def create_trial(body: TrialCreate, user: CurrentUser, db: SessionDep) -> Response:
+def create_trial(body: TrialCreate, user: CurrentUser, db: DbSessionDep) -> Response:
     session = capture.get_owned_session(db, owner_id=user.id, session_id=body.session_id)
     if session is None:
         raise not_found("session", body.session_id)
@@ -71,7 +71,7 @@ async def read_trial(trial: OwnedTrial) -> Trial:
 
 
 @router.patch("/{trial_id}", response_model=TrialPublic)
-def update_trial(body: TrialUpdate, trial: OwnedTrial, db: SessionDep) -> Response:
+def update_trial(body: TrialUpdate, trial: OwnedTrial, db: DbSessionDep) -> Response:
     name = body.name.strip()
     if not name:
         raise ApiError(status.HTTP_422_UNPROCESSABLE_CONTENT, "name", "must be 1-200 characters")
@@ -80,7 +80,7 @@ def update_trial(body: TrialUpdate, trial: OwnedTrial, db: SessionDep) -> Respon
 
 
 @router.delete("/{trial_id}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_trial(trial: OwnedTrial, db: SessionDep, store: StoreDep) -> Response:
+def delete_trial(trial: OwnedTrial, db: DbSessionDep, store: StoreDep) -> Response:
     """Deletes the trial with its uploads, runs and files; refused while it is queued."""
     _not_busy(trial)
     prefix = trial_prefix(trial.session_id, trial.id)

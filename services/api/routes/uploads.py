@@ -14,7 +14,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.requests import ClientDisconnect
 
 from services.api.calibration_check import camera_names
-from services.api.deps import OwnedTrial, SessionDep, SettingsDep, StoreDep, db_call, db_lease
+from services.api.deps import DbSessionDep, OwnedTrial, SettingsDep, StoreDep, db_call, db_lease
 from services.api.errors import ApiError
 from services.api.keypoint_probe import KeypointProbe, KeypointProbeError, probe_keypoints
 from services.api.multipart import (
@@ -259,7 +259,7 @@ async def put_upload(
     response: Response,
     trial: OwnedTrial,
     camera: Annotated[str, Path(min_length=1, max_length=64)],
-    db: SessionDep,
+    db: DbSessionDep,
     store: StoreDep,
     settings: SettingsDep,
 ) -> Upload:
@@ -296,7 +296,7 @@ async def put_upload(
 
 
 @router.get("/trials/{trial_id}/uploads", response_model=Page[UploadPublic])
-async def list_uploads(request: Request, trial: OwnedTrial, db: SessionDep) -> Page[UploadPublic]:
+async def list_uploads(request: Request, trial: OwnedTrial, db: DbSessionDep) -> Page[UploadPublic]:
     rows = await db_call(request, capture.list_uploads, db, trial_id=trial.id)
     data = [UploadPublic.model_validate(u) for u in rows]
     return Page(data=data, count=len(data))

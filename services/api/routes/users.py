@@ -6,7 +6,7 @@ from fastapi import APIRouter, Request, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from services.api.deps import AdminUser, CurrentUser, Paging, PagingDep, SessionDep, db_call
+from services.api.deps import AdminUser, CurrentUser, DbSessionDep, Paging, PagingDep, db_call
 from services.api.schemas.common import Page
 from services.api.schemas.users import TokenIssued, TokenPublic, UserCreate, UserCreated, UserPublic
 from services.db import accounts
@@ -28,14 +28,14 @@ def _users(db: Session, paging: Paging) -> Page[UserPublic]:
 
 @router.get("", response_model=Page[UserPublic])
 async def list_users(
-    request: Request, admin: AdminUser, db: SessionDep, paging: PagingDep
+    request: Request, admin: AdminUser, db: DbSessionDep, paging: PagingDep
 ) -> Page[UserPublic]:
     """Every account (admins only)."""
     return await db_call(request, _users, db, paging)
 
 
 @router.post("", response_model=UserCreated, status_code=status.HTTP_201_CREATED)
-def create_user(body: UserCreate, admin: AdminUser, db: SessionDep) -> UserCreated:
+def create_user(body: UserCreate, admin: AdminUser, db: DbSessionDep) -> UserCreated:
     """A new account and its first token (admins only). The token is shown only here."""
     user, issued = accounts.create_user_with_token(
         db, email=body.email, token_name=body.token_name, is_admin=body.is_admin

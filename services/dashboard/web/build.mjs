@@ -1,7 +1,7 @@
-// Build the dashboard into ../static/: our ES modules and CSS as they are, plus three.js
-// and OrbitControls copied from node_modules (installed by `npm ci`). No bundler: the
-// browser loads the modules directly, and OrbitControls' bare `three` import is rewritten
-// to a relative path, so no import map (and no inline script) is needed.
+// Build the dashboard into ../static/: our ES modules and CSS as they are, plus three.js,
+// OrbitControls and GLTFLoader copied from node_modules (installed by `npm ci`). No bundler:
+// the browser loads the modules directly, and the add-ons' bare `three` imports are rewritten
+// to relative paths, so no import map (and no inline script) is needed.
 //
 // Swagger UI and ReDoc (for the API's /docs and /redoc) are copied from their pinned npm
 // packages the same way, so the docs pages load nothing from a CDN and work offline.
@@ -52,10 +52,20 @@ for (const name of ['three.module.js', 'three.core.js']) {
   cpSync(join(three, 'build', name), join(vendor, name));
 }
 cpSync(join(three, 'LICENSE'), join(vendor, 'LICENSE'));
-const controls = readFileSync(join(three, 'examples', 'jsm', 'controls', 'OrbitControls.js'), 'utf8');
-const rewritten = controls.replace(/from\s+'three'/g, "from './three.module.js'");
-if (rewritten === controls) fail("OrbitControls.js no longer imports from 'three'; update build.mjs");
-writeFileSync(join(vendor, 'OrbitControls.js'), rewritten);
+/** Copy three's examples/jsm/`from` to vendor/three/`to`, its bare `three` import made relative. */
+function copyAddon(from, to) {
+  const text = readFileSync(join(three, 'examples', 'jsm', from), 'utf8');
+  const up = '../'.repeat(to.split('/').length - 1) || './';
+  const rewritten = text.replace(/from\s+'three'/g, `from '${up}three.module.js'`);
+  if (rewritten === text) fail(`${from} no longer imports from 'three'; update build.mjs`);
+  mkdirSync(dirname(join(vendor, to)), { recursive: true });
+  writeFileSync(join(vendor, to), rewritten);
+}
+copyAddon('controls/OrbitControls.js', 'OrbitControls.js');
+// The skeleton's bone meshes (GLB): the loader and the two utils it imports, same layout.
+copyAddon('loaders/GLTFLoader.js', 'loaders/GLTFLoader.js');
+copyAddon('utils/BufferGeometryUtils.js', 'utils/BufferGeometryUtils.js');
+copyAddon('utils/SkeletonUtils.js', 'utils/SkeletonUtils.js');
 
 const swagger = join(assets, 'vendor', 'swagger-ui');
 mkdirSync(swagger, { recursive: true });

@@ -17,14 +17,14 @@ from pipeline.camera import Camera, load_cameras
 from pipeline.config import RunConfig
 from pipeline.errors import CalibrationError, ConfigError, InputShapeError
 from pipeline.markers import KEYPOINTS
-from pipeline.pose.trial_keypoints import step_pose
-from pipeline.process import step_triangulation
+from pipeline.run.pose_step import step_pose
+from pipeline.run.process import step_triangulation
 from pipeline.session import load_session
 from pipeline.stage_configs import CalibrationConfig
 from pipeline.synthetic.faults import Faults, write_fault_session
 from pipeline.synthetic.rig import virtual_rig
 from pipeline.synthetic.trials import synthesize_trial
-from pipeline.triangulation import triangulate
+from pipeline.triangulation.dlt import triangulate
 from pipeline.uncertainty.views_file import VIEWS_FILE, view_cameras
 
 MIN_CONF = 0.2

@@ -33,7 +33,7 @@ def test_card_says_what_it_is() -> None:
 
 
 def test_auto_runs_blazepose_on_real_video(frames: list[np.ndarray]) -> None:
-    # What `--pose auto` builds (pipeline.process): the registered model's card, as is.
+    # What `--pose auto` builds (pipeline.run.process): the registered model's card, as is.
     result = TopDownPoseEstimator(get_pose_model()).estimate(iter(frames))
     assert result.keypoints.shape == (len(frames), 35, 3)
     assert "RSmallToe, LSmallToe derived" in result.source

@@ -9,7 +9,7 @@ from pipeline.pose.keypoint_files import read_keypoints_npz
 from pipeline.pose.layouts import BODY_25
 from pipeline.synthetic.trials import synthesize_trial
 from pipeline.synthetic.views import fixed_pair, keypoints_2d, write_keypoint_upload
-from pipeline.triangulation import triangulate
+from pipeline.triangulation.dlt import triangulate
 
 
 def test_both_cameras_see_the_whole_walk_and_triangulate_it_back(tmp_path: Path) -> None:

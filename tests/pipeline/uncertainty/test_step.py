@@ -13,7 +13,7 @@ import pytest
 from pipeline.camera import load_cameras
 from pipeline.config import RunConfig
 from pipeline.pose.keypoint_files import write_keypoints_npz
-from pipeline.process import process_session
+from pipeline.run.process import process_session
 from pipeline.session import load_session
 from pipeline.stage_configs import SyncConfig, UncertaintyConfig
 from pipeline.synthetic.faults import Faults, write_fault_session

@@ -13,6 +13,7 @@ from tests.services.api.factory import API, Account, Api
 
 STEP_OF = {
     ArtifactKind.MARKERS_TRC: StepName.ENHANCEMENT,
+    ArtifactKind.MARKERS_C3D: StepName.ENHANCEMENT,
     ArtifactKind.KEYPOINTS_TRC: StepName.TRIANGULATION,
     ArtifactKind.SCALED_OSIM: StepName.SCALING,
     ArtifactKind.KINEMATICS_MOT: StepName.IK,
@@ -63,12 +64,13 @@ def test_session_zip_has_opencap_layout(
         static,
         [ArtifactKind.MARKERS_TRC, ArtifactKind.SCALED_OSIM, ArtifactKind.REPORT_JSON],
     )
-    _seed(
+    walk_ids = _seed(
         database_url,
         store,
         walk,
         [
             ArtifactKind.MARKERS_TRC,
+            ArtifactKind.MARKERS_C3D,
             ArtifactKind.KEYPOINTS_TRC,
             ArtifactKind.KINEMATICS_MOT,
             ArtifactKind.REPORT_JSON,
@@ -84,6 +86,7 @@ def test_session_zip_has_opencap_layout(
     assert sorted(archive.namelist()) == [
         "CalibrationData/calibration.json",
         "MarkerData/static1.trc",
+        "MarkerData/walk_1_.._x.c3d",
         "MarkerData/walk_1_.._x.trc",
         "MarkerData/walk_1_.._x_keypoints.trc",
         "OpenSimData/Kinematics/walk_1_.._x.mot",
@@ -99,6 +102,12 @@ def test_session_zip_has_opencap_layout(
     manifest = json.loads(archive.read("manifest.json"))
     assert {t["id"] for t in manifest["trials"]} == {static, walk, idle}
     assert manifest["missing"] == []
+    c3d = api.client.get(
+        f"{API}/artifacts/{walk_ids[ArtifactKind.MARKERS_C3D]}/download", headers=alice.headers
+    )
+    assert c3d.status_code == 200 and c3d.content == archive.read("MarkerData/walk_1_.._x.c3d")
+    assert c3d.headers["content-type"] == "application/octet-stream"
+    assert c3d.headers["content-disposition"].endswith('_markers_c3d.c3d"')
 
 
 def test_artifact_list_and_download(

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import process
 from pipeline.camera import cameras_to_dict
 from pipeline.io.trc import read_trc
 from pipeline.markers import KEYPOINTS
@@ -20,7 +19,8 @@ from pipeline.outputs import trial_dir
 from pipeline.pose.keypoint_files import write_keypoints_npz
 from pipeline.pose.layouts import HALPE_26
 from pipeline.pose.result import PoseResult
-from pipeline.pose.trial_keypoints import step_pose
+from pipeline.run import process
+from pipeline.run.pose_step import step_pose
 from pipeline.synthetic.trials import synthesize_trial
 from pipeline.synthetic.views import fixed_pair, keypoints_2d
 from services.db.engine import session_scope

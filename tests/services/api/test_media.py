@@ -9,6 +9,7 @@ import json
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 import cv2
@@ -29,6 +30,7 @@ from services.db.enums import ArtifactKind, StepName
 from services.db.tables import Trial
 from services.settings import DEFAULT_SECRET, Settings
 from services.storage import LocalArtifactStore, artifact_key
+from tests.report_docs import make_report, triangulation
 from tests.services.api.factory import API, Account, Api, video_bytes
 
 #: The real recording `markerflow models fetch` unpacks: cam01 is H.264, cam02 VP9.
@@ -235,10 +237,10 @@ def test_a_revoked_token_closes_its_video_links(api: Api, alice: Account, tmp_pa
 
 
 def _seed_keypoints(
-    api: Api, who: Account, database_url: str, store: LocalArtifactStore, *, report: bool
+    api: Api, who: Account, database_url: str, store: LocalArtifactStore, *, report: Any = None
 ) -> tuple[int, dict[str, np.ndarray]]:
     """A processed run's pose artifacts (BODY_25 NPZ per camera, as the stub writes them)
-    and, if `report`, its report.json with the sync trim."""
+    and, if `report`, that document as its report.json."""
     session = api.session(who)
     trial_id = api.uploaded_trial(who, session["id"])
     run_id = api.ok(api.client.post(f"{API}/trials/{trial_id}/process", headers=who.headers), 202)[
@@ -273,10 +275,9 @@ def _seed_keypoints(
             # midHip is derived (the hips' midpoint), as for every layout.
             truth[camera] = to_markerflow(body25, BODY_25)
             assert np.array_equal(truth[camera][:, :7], ours[:, :7], equal_nan=True)
-        if report:
-            doc = {"steps": {"triangulation": {"first_frame": {"cam0": 0, "cam1": 2}}}}
+        if report is not None:
             key = artifact_key(trial.session_id, trial.id, run_id, ArtifactKind.REPORT_JSON)
-            stored = store.put_stream(key, [json.dumps(doc).encode()])
+            stored = store.put_stream(key, [json.dumps(report).encode()])
             artifacts.upsert_artifact(
                 db,
                 run_id=run_id,
@@ -292,7 +293,9 @@ def _seed_keypoints(
 def test_run_keypoints_2d_json(
     api: Api, alice: Account, bob: Account, database_url: str, store: LocalArtifactStore
 ) -> None:
-    run_id, truth = _seed_keypoints(api, alice, database_url, store, report=True)
+    trim = {"triangulation": triangulation(first_frame={"cam0": 0, "cam1": 2})}
+    report = make_report(trim).model_dump(mode="json")
+    run_id, truth = _seed_keypoints(api, alice, database_url, store, report=report)
     body = api.ok(api.client.get(f"{API}/runs/{run_id}/keypoints-2d", headers=alice.headers))
     assert body["run_id"] == run_id and body["keypoint_names"] == list(KEYPOINTS)
     assert [c["camera"] for c in body["cameras"]] == ["cam0", "cam1"]
@@ -320,9 +323,27 @@ def test_run_keypoints_2d_json(
 def test_run_keypoints_2d_before_the_report(
     api: Api, alice: Account, database_url: str, store: LocalArtifactStore
 ) -> None:
-    run_id, _ = _seed_keypoints(api, alice, database_url, store, report=False)
+    run_id, _ = _seed_keypoints(api, alice, database_url, store)
     body = api.ok(api.client.get(f"{API}/runs/{run_id}/keypoints-2d", headers=alice.headers))
     assert [c["first_frame"] for c in body["cameras"]] == [None, None]
+
+
+def test_run_keypoints_2d_with_a_report_off_the_schema(
+    api: Api,
+    alice: Account,
+    database_url: str,
+    store: LocalArtifactStore,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """A report that fails the schema (here, its first frames are not frame numbers) gives no
+    sync trim, said in the log; the keypoints, which do not depend on it, are still served."""
+    trim = {"triangulation": triangulation(first_frame={"cam0": 0, "cam1": 2})}
+    report = make_report(trim).model_dump(mode="json")
+    report["steps"]["triangulation"]["first_frame"]["cam1"] = "two"
+    run_id, _ = _seed_keypoints(api, alice, database_url, store, report=report)
+    body = api.ok(api.client.get(f"{API}/runs/{run_id}/keypoints-2d", headers=alice.headers))
+    assert [c["first_frame"] for c in body["cameras"]] == [None, None]
+    assert "steps.triangulation.first_frame.cam1" in caplog.text
 
 
 def test_media_routes_are_typed_in_openapi(api: Api) -> None:

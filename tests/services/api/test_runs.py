@@ -2,8 +2,14 @@ from __future__ import annotations
 
 from fastapi.testclient import TestClient
 
+from models.registry import load_registry
+from pipeline.camera import cameras_from_dict
 from pipeline.config import CameraSelection, RunConfig
+from pipeline.enhancement.choice import default_enhancer
+from pipeline.pose.keypoint_files import inspect_keypoints_npz
 from pipeline.stage_configs import FilterConfig
+from pipeline.synthetic.trials import synthesize_trial
+from pipeline.synthetic.views import write_keypoint_upload
 from services.api.app import create_app
 from services.db import capture, runs
 from services.db.engine import session_scope
@@ -13,7 +19,7 @@ from services.db.tables import Run, Trial
 from services.queue_contract import RecordingDispatcher
 from services.settings import Settings
 from services.storage import LocalArtifactStore
-from tests.services.api.factory import API, Account, Api
+from tests.services.api.factory import API, Account, Api, calibration_doc
 
 
 def _process(api: Api, who: Account, trial_id: int, body: dict | None = None):
@@ -36,7 +42,8 @@ def test_process_creates_a_run_and_enqueues_it(
         filter=FilterConfig(cutoff_hz=8.0), selection=CameraSelection(("cam0", "cam1"))
     )
     assert run["settings"] == expected.to_dict()
-    # 'auto': the worker picks the layout's default enhancer and records it when it runs
+    # 'auto' stays in the settings; these upload rows have no files to read a layout from,
+    # so the run names no enhancer until the worker resolves it
     assert run["settings"]["enhancer"]["model"] == "auto"
     assert run["settings"]["pose"] == {"model": "auto"}
     assert run["settings_hash"] == settings_hash(expected.to_dict())
@@ -254,3 +261,33 @@ def test_settings_out_of_bounds_or_contradicting_are_refused_at_submission(
     assert (bounds["exclusiveMinimum"], bounds["maximum"]) == (0, 60)
     minimum = _schema(spec, spec["components"]["schemas"]["RunOverrides"]["properties"]["scaling"])
     assert "below max_factor" in minimum["properties"]["min_factor"]["description"]
+
+
+def test_auto_names_the_layouts_enhancer_when_the_run_is_queued(
+    api: Api, alice: Account, dispatcher: RecordingDispatcher, tmp_path
+) -> None:
+    """Real keypoint files: 'auto' is resolved at submission by their layout, with the rule
+    the enhancement step applies (pipeline.enhancement.choice)."""
+    session = api.session(alice)
+    trial_id = api.trial(alice, session["id"], name="walk")["id"]
+    truth = synthesize_trial("walk", 1, duration_s=1.0)
+    for cam in cameras_from_dict(calibration_doc(), "test"):
+        path = write_keypoint_upload(truth.keypoints, cam, tmp_path / f"{cam.name}.npz", "test")
+        api.ok(api.upload(alice, trial_id, cam.name, path.read_bytes(), filename=path.name), 201)
+    layout = inspect_keypoints_npz(path).layout.name
+    run = api.ok(_process(api, alice, trial_id), 202)
+    name = default_enhancer(layout)
+    version = load_registry().get(name, "enhancer").version
+    assert run["settings"]["enhancer"]["model"] == "auto"
+    assert run["model_versions"]["enhancer"] == {"name": name, "version": version}
+
+
+def test_a_run_without_a_report_yet_answers_404(
+    api: Api, alice: Account, bob: Account, dispatcher: RecordingDispatcher
+) -> None:
+    session = api.session(alice)
+    run = api.ok(_process(api, alice, api.uploaded_trial(alice, session["id"])), 202)
+    got = api.client.get(f"{API}/runs/{run['id']}/report", headers=alice.headers)
+    assert got.status_code == 404 and "no report yet" in got.json()["detail"]["message"]
+    theirs = api.client.get(f"{API}/runs/{run['id']}/report", headers=bob.headers)
+    assert theirs.status_code == 404 and "no report" not in theirs.text

@@ -45,7 +45,7 @@ def test_the_api_loads_neither_opensim_nor_onnxruntime() -> None:
     # It lists pose models (pipeline.pose.cards) without running any.
     code = (
         "import sys, services.composition, services.api.processing, pipeline.pose.cards; "
-        "heavy = ('opensim', 'onnxruntime', 'pipeline.process'); "
+        "heavy = ('opensim', 'onnxruntime', 'pipeline.run.process'); "
         "print(sorted(m for m in heavy if m in sys.modules))"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -5,12 +5,14 @@ import pytest
 from typer.testing import CliRunner
 
 from pipeline.io.mot import read_mot
+from pipeline.report import read_report
 from services.cli.demo_sample import run_sample, sample_summary, trust_lines
 from services.cli.main import app
 from services.cli.service_demo import demo_server
 from services.client import Client
 from services.processes import free_port
 from tests.pipeline.sample_data import demo_file
+from tests.report_docs import make_report, pose_result, triangulation
 
 
 def test_demo_from_keypoints(tmp_path: Path) -> None:
@@ -47,19 +49,19 @@ TRUST = {
     "calibration": "test",
 }
 RUN = {"settings": {"selection": {"cameras": ["cam01", "cam02"]}, "pose": {"model": "auto"}}}
-REPORT = {
-    "steps": {
-        "pose-cam0": {"source": "blazepose-full@0.10.14 (RSmallToe derived)"},
-        "triangulation": {
-            "frames": 100,
-            "fps": 60.0,
-            "sync_method": "none",
-            "reprojection_px": {"mean": 11.954},
+BLAZEPOSE = "blazepose-full@0.10.14 (RSmallToe derived)"
+REPORT = make_report(
+    {
+        **dict(pose_result(c, source=BLAZEPOSE) for c in ("cam01", "cam02")),
+        "triangulation": triangulation(frames=100, fps=60.0, reprojection_px={"mean": 11.954}),
+        "ik": {"frames": 100, "marker_rms_mm": {"mean": 21.24, "max": 25.4}},
+        "enhancement": {
+            "model": "opencap-v0.3",
+            "version": "0.3",
+            "subject_height": {"height_m": 1.658, "source": "estimated"},
         },
-        "ik": {"marker_rms_mm": {"mean": 21.24, "max": 25.4}},
-        "enhancement": {"subject_height": {"height_m": 1.658}},
     }
-}
+)
 
 
 def test_sample_summary_prints_result_and_trust() -> None:
@@ -73,6 +75,22 @@ def test_sample_summary_prints_result_and_trust() -> None:
     # the shown DOFs, in SHOWN_DOFS order; a DOF not among them is left out
     assert "±1σ deg      hip_flexion_r 10.1, knee_angle_r 6.1\n" in text + "\n"
     assert "arm_flex_r" not in text
+
+
+def test_sample_summary_of_a_run_without_pose_steps_or_ik() -> None:
+    """A report of the worker's older layout opens through the schema; with no pose step
+    the pose model is the run's setting, with no IK no IK line."""
+    old = {
+        "trial": "walk",
+        "kind": "dynamic",
+        "status": "done",
+        "run_id": 3,
+        "trial_id": 2,
+        "steps": {"triangulation": dict(REPORT.step("triangulation"))},
+        "versions": {"markerflow": "0.1", "models": {"enhancer": {"name": "opencap-v0.3"}}},
+    }
+    text = "\n".join(sample_summary(RUN, read_report(old)))
+    assert "100 at 60 fps (pose auto, sync none)" in text and "IK markers" not in text
 
 
 def test_trust_lines_without_flags_or_uncertainty() -> None:

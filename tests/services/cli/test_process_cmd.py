@@ -7,11 +7,13 @@ import pytest
 from rich.console import Console
 from typer.testing import CliRunner
 
-from pipeline.enhancer import default_enhancer
+from pipeline.enhancement.choice import default_enhancer
+from pipeline.report import ReportError, TrialReport, read_report
 from pipeline.stage_configs import DEFAULT_ENHANCER
 from pipeline.synthetic.sessions import SessionConfig, write_session
 from services.cli.main import app
-from services.cli.process_cmd import planned_steps, summary_table, sync_cell
+from services.cli.process_cmd import planned_steps, summary_table, sync_cell, trial_reports
+from tests.report_docs import make_report, triangulation
 
 
 @pytest.fixture(scope="module")
@@ -42,21 +44,28 @@ def test_process_from_video_to_kinematics(
     assert "Couldn't find file" not in console and "[info]" not in console, console[:2000]
     assert "Updating Model file" in (out / "model" / "scale_lstm.log").read_text()
     for trial in ("static", "squat", "sit_to_stand"):
-        report = json.loads((out / trial / "report.json").read_text())
-        assert report["status"] == "done"
+        report = read_report(out / trial / "report.json")
+        assert report.status == "done"
         # enhancer.model 'auto', resolved from the stub's layout
-        assert report["config"]["enhancer"]["model"] == "auto"
-        assert report["steps"]["enhancement"]["layout"] == "body-25"
-        assert report["versions"]["enhancer"] == default_enhancer("body-25") == DEFAULT_ENHANCER
-        assert report["config"]["pose"] == {"model": "stub"}
+        assert report.config["enhancer"]["model"] == "auto"
+        assert report.steps.enhancement and report.steps.enhancement.layout == "body-25"
+        enhancer = report.versions.models["enhancer"].name
+        assert enhancer == default_enhancer("body-25") == DEFAULT_ENHANCER
+        assert report.config["pose"] == {"model": "stub"}
+        assert {c: p.layout for c, p in report.steps.pose.items()} == dict.fromkeys(
+            ("cam0", "cam1"), "body-25"
+        )
         # the two dynamic trials ran side by side, sharing the two workers
-        assert report["resources"]["ik_workers"] == (2 if trial == "static" else 1)
-        assert {"pose:cam0", "pose:cam1", "triangulation", "enhancement"} <= set(report["seconds"])
+        assert report.resources["ik_workers"] == (2 if trial == "static" else 1)
+        assert {"pose:cam0", "pose:cam1", "triangulation", "enhancement"} <= set(report.seconds)
         assert (out / trial / "keypoints.trc").is_file()
         assert (out / trial / "markers.trc").is_file()
+        assert (out / trial / "markers.c3d").is_file()
     assert (out / "squat" / "kinematics.mot").is_file()
-    ik = json.loads((out / "squat" / "report.json").read_text())["steps"]["ik"]
+    ik = read_report(out / "squat" / "report.json").step("ik")
     assert ik["workers"] == 1 and ik["stitch_max_deg"] == 0.0
+    bodies = json.loads((out / "squat" / "kinematics_bodies.json").read_text())
+    assert len(bodies["times"]) == ik["frames"] and ik["body_transforms_s"] > 0
     assert (out / "model" / "scaled_lstm.osim").is_file()
 
 
@@ -80,10 +89,10 @@ def test_one_bad_trial_does_not_lose_the_others(session_dir: Path, tmp_path: Pat
     result = CliRunner().invoke(app, ["process", str(broken), "-o", str(out), "--pose", "stub"])
     assert result.exit_code == 1
     assert "squat" in result.output and "cam0" in result.output
-    bad = json.loads((out / "squat" / "report.json").read_text())
-    assert bad["status"] == "failed" and bad["failed_step"] == "pose:cam0"
-    good = json.loads((out / "sit_to_stand" / "report.json").read_text())
-    assert good["status"] == "done"
+    bad = read_report(out / "squat" / "report.json")
+    assert bad.status == "failed" and bad.failed_step == "pose:cam0"
+    assert "cam0" not in bad.steps.pose and bad.steps.triangulation is None
+    assert read_report(out / "sit_to_stand" / "report.json").status == "done"
     assert (out / "sit_to_stand" / "kinematics.mot").is_file()
 
 
@@ -105,37 +114,32 @@ def test_invalid_session_names_every_problem(tmp_path: Path) -> None:
     assert "trials" in result.output and "Traceback" not in result.output
 
 
-def _report(kind: str, offsets: dict[str, int], method: str = "auto") -> dict[str, Any]:
+def _report(kind: str, offsets: dict[str, int], method: str = "auto") -> TrialReport:
     sync = {c: {"offset_frames": o} for c, o in offsets.items()}
-    tri = {"frames": 1234, "sync": sync, "sync_method": method, "reprojection_px": {"mean": 11.95}}
-    unc = {"flagged": True, "dofs": {"a": {"sigma_deg": 4.0}, "b": {"sigma_deg": 12.25}}}
-    return {
-        "kind": kind,
-        "status": "done",
-        "steps": {
-            "triangulation": tri,
-            "ik": {"marker_rms_mm": {"mean": 21.5}},
-            **({"uncertainty": unc} if kind == "dynamic" else {}),
-        },
-        "seconds": {"pose:cam01": 100.25, "ik": 3.0},
+    tri = triangulation(frames=1234, sync=sync, sync_method=method, reprojection_px={"mean": 11.95})
+    flags = [{"reason": "camera", "message": "cam03 stands out"}]
+    unc = {"flags": flags, "dofs": {"a": {"sigma_deg": 4.0}, "b": {"sigma_deg": 12.25}}}
+    ik = {"frames": 1234, "marker_rms_mm": {"mean": 21.5, "max": 30.0}}
+    results = {
+        "triangulation": tri,
+        "ik": ik,
+        **({"uncertainty": unc} if kind == "dynamic" else {}),
     }
+    return make_report(results, kind=kind, seconds={"pose:cam01": 100.25, "ik": 3.0})
 
 
 def test_summary_fits_80_columns_one_line_per_trial() -> None:
     cams = ("cam01", "cam02", "cam03", "cam04")
+    failure = {"failed_step": "pose:cam02", "error_type": "VideoError", "error": "no frames"}
     reports = {
         "static": _report("static", dict.fromkeys(cams, 0)),
         "sit_to_stand": _report("dynamic", {"cam01": 0, "cam02": 0, "cam03": 2, "cam04": 0}),
         "demo": _report("dynamic", dict.fromkeys(cams, 0), method="none"),
-        "walk": {
-            **_report("dynamic", {}),
-            "status": "failed",
-            "failed_step": "pose:cam02",
-            "steps": {},
-        },
+        "walk": make_report({}, status="failed", failure=failure, seconds={"pose:cam01": 1.0}),
     }
     console = Console(width=80, record=True, file=io.StringIO())
-    console.print(summary_table(reports))
+    # as `process` reads process_session's reports: their JSON, through the schema
+    console.print(summary_table(trial_reports({n: _json(r) for n, r in reports.items()})))
     lines = console.export_text().splitlines()
     assert max(len(line) for line in lines) <= 80
     rows = {line.split()[0]: line for line in lines if line.strip()}
@@ -145,6 +149,27 @@ def test_summary_fits_80_columns_one_line_per_trial() -> None:
     assert "failed" in rows["walk"] and "103.2" in rows["demo"]
     # The mean stated 1-sigma, "!" when the run flagged itself; none for a static trial.
     assert " 8.1! " in rows["demo"] and "!" not in rows["static"]
+
+
+def _json(report: TrialReport) -> dict[str, Any]:
+    return json.loads(report.model_dump_json())
+
+
+@pytest.mark.parametrize(
+    ("first_frame", "problem"),
+    [(None, "first_frame: Field required"), ({"cam01": "three"}, "first_frame.cam01")],
+)
+def test_a_report_off_the_schema_fails_naming_trial_and_field(
+    first_frame: dict[str, Any] | None, problem: str
+) -> None:
+    doc = _json(_report("dynamic", {"cam01": 0}))
+    tri = doc["steps"]["triangulation"]
+    if first_frame is None:
+        del tri["first_frame"]
+    else:
+        tri["first_frame"] = first_frame
+    with pytest.raises(ReportError, match=rf"trial squat: .*steps\.triangulation\.{problem}"):
+        trial_reports({"static": _json(_report("static", {})), "squat": doc})
 
 
 def test_the_progress_total_is_the_tables_steps(session_dir: Path) -> None:
@@ -166,4 +191,5 @@ def test_the_progress_total_is_the_tables_steps(session_dir: Path) -> None:
     ],
 )
 def test_sync_cell(offsets: dict[str, int], method: str, cell: str) -> None:
-    assert sync_cell(_report("dynamic", offsets, method)["steps"]["triangulation"]) == cell
+    assert sync_cell(_report("dynamic", offsets, method).steps.triangulation) == cell
+    assert sync_cell(None) == ""

@@ -8,15 +8,18 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from redis import Redis
 from sqlalchemy import select
 
 from benchmarks.fault_stack import PrivateRedis
 from services.db.engine import session_scope
 from services.db.enums import RunStatus, StepName, StepStatus, TrialKind
 from services.db.tables import Run, RunStep, Trial
+from services.worker.app import WorkerSettings, celery_config
 from tests.scratch_db import scratch_database
 from tests.services.worker import scene
 from tests.services.worker.conftest import (
+    VISIBILITY_TIMEOUT_S,
     Stack,
     artifact_rows,
     make_stack,
@@ -24,6 +27,9 @@ from tests.services.worker.conftest import (
     wait_for,
     wait_runs,
 )
+
+#: kombu's own lifetime of the sweep's lock
+KOMBU_MUTEX_EXPIRE_S = 300
 
 pytestmark = [
     pytest.mark.slow,
@@ -82,6 +88,16 @@ def test_a_redis_restart_mid_run_loses_no_queued_work(
     assert long_run in pending
     time.sleep(1.0)
     redis.start()
+    # The worst case of the race: the worker's sweep took its lock just before the shutdown,
+    # so the lock outlives the connection that would have released it.
+    worker = WorkerSettings(visibility_timeout_s=VISIBILITY_TIMEOUT_S)
+    options = celery_config(stack.settings, worker)["broker_transport_options"]
+    expire_s = options.get("unacked_mutex_expire", KOMBU_MUTEX_EXPIRE_S)
+    client = Redis.from_url(redis.url)
+    try:
+        client.set("unacked_mutex", "lost-with-the-connection", ex=expire_s)
+    finally:
+        client.close()
 
     run_ids = [t.run_id for t in ids.trials.values()]
     wait_runs(stack, run_ids, timeout_s=90)

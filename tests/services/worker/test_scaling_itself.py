@@ -28,9 +28,11 @@ KINDS = {
     ArtifactKind.KEYPOINTS_2D,
     ArtifactKind.KEYPOINTS_TRC,
     ArtifactKind.MARKERS_TRC,
+    ArtifactKind.MARKERS_C3D,
     ArtifactKind.SCALED_OSIM,
     ArtifactKind.KINEMATICS_MOT,
     ArtifactKind.IK_ERRORS,
+    ArtifactKind.BODY_TRANSFORMS,
     ArtifactKind.REPORT_JSON,
     ArtifactKind.VIEWS_2D,
     ArtifactKind.UNCERTAINTY_JSON,
@@ -75,7 +77,7 @@ def test_a_session_without_a_static_trial_scales_on_the_dynamic_trial(
     # pipeline reports it ran.
     again = RunConfig.from_dict(run.settings)
     assert again.to_dict() == run.settings and settings_hash(again.to_dict()) == run.settings_hash
-    assert report["config"] == run.settings == report["settings"]
+    assert report["config"] == run.settings
     scaled_on = report["steps"]["scaling"]["scaled_on"]
     assert scaled_on["kind"] == "dynamic" and scaled_on["frames"] > 0
     assert "scaling" in report["seconds"] and "ik" in report["seconds"]

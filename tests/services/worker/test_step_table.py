@@ -1,5 +1,6 @@
 """The worker's tasks, queues, limits, requirements, canvases and recorded steps all come from
-pipeline.steps: each equals what the table says, and a step added to the table joins the chain."""
+pipeline.run.steps: each equals what the table says, and a step added to the table joins the
+chain."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pipeline import steps
-from pipeline.steps import STEPS, Step
+from pipeline.run import steps
+from pipeline.run.steps import STEPS, Step
 from services.db.enums import ArtifactKind, StepName, TrialKind
 from services.settings import Settings
 from services.worker import records, tasks
@@ -129,7 +130,7 @@ def test_an_added_step_joins_the_chain(monkeypatch, tmp_path: Path) -> None:
 def test_the_sender_loads_neither_opensim_nor_onnxruntime() -> None:
     code = (
         "import sys, services.worker.queues, services.worker.orchestration; "
-        "heavy = ('opensim', 'onnxruntime', 'pipeline.process'); "
+        "heavy = ('opensim', 'onnxruntime', 'pipeline.run.process'); "
         "print(sorted(m for m in heavy if m in sys.modules))"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

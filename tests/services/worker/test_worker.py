@@ -7,9 +7,10 @@ import json
 import pytest
 from sqlalchemy import select, update
 
-from pipeline.enhancer import default_enhancer
+from pipeline.enhancement.choice import default_enhancer
 from pipeline.io.mot import read_mot
 from pipeline.metrics import kinematic_error
+from pipeline.report import read_report
 from services.db import runs
 from services.db.engine import session_scope
 from services.db.enums import (
@@ -35,12 +36,14 @@ STATIC_KINDS = {
     ArtifactKind.KEYPOINTS_TRC,
     ArtifactKind.VIEWS_2D,
     ArtifactKind.MARKERS_TRC,
+    ArtifactKind.MARKERS_C3D,
     ArtifactKind.SCALED_OSIM,
     ArtifactKind.REPORT_JSON,
 }
 DYNAMIC_KINDS = (STATIC_KINDS - {ArtifactKind.SCALED_OSIM}) | {
     ArtifactKind.KINEMATICS_MOT,
     ArtifactKind.IK_ERRORS,
+    ArtifactKind.BODY_TRANSFORMS,
     ArtifactKind.UNCERTAINTY_JSON,
 }
 # Joint angles from IK on enhanced markers of projected, re-triangulated keypoints vs the truth.
@@ -127,7 +130,11 @@ def test_session_canvas_runs_every_step(sqlite_stack: Stack, processed: scene.Se
     report_key = next(r[2] for r in artifact_rows(sqlite_stack.url, jump) if "report" in r[1])
     report = json.loads(sqlite_stack.store.path_for(report_key).read_text())
     assert report["status"] == "done" and report["trial"] == "jump"
-    assert {"pose-cam0", "pose-cam1", "triangulation", "enhancement", "ik"} <= set(report["steps"])
+    assert read_report(report).service.run_id == jump  # the one schema
+    assert list(report["steps"]["pose"]) == ["cam0", "cam1"]
+    assert {"pose:cam0", "pose:cam1", "triangulation", "enhancement", "ik"} <= set(
+        report["seconds"]
+    )
     # enhancer.model 'auto' was resolved from the stub's BODY_25 keypoints, and recorded
     ran = {
         "name": default_enhancer("body-25"),
@@ -219,7 +226,8 @@ def test_ik_without_a_processed_static_trial_fails_clearly(sqlite_stack: Stack) 
     for name in (StepName.POSE, StepName.TRIANGULATION, StepName.ENHANCEMENT):
         assert steps[name].status == StepStatus.DONE
     kinds = {r[1] for r in artifact_rows(sqlite_stack.url, run_id)}
-    assert kinds == {"keypoints_2d", "keypoints_trc", "views_2d", "markers_trc"}  # earlier kept
+    earlier = {"keypoints_2d", "keypoints_trc", "views_2d", "markers_trc", "markers_c3d"}
+    assert kinds == earlier  # earlier steps' artifacts are kept
 
 
 def test_a_worker_killed_mid_step_is_redelivered(sqlite_stack: Stack) -> None:

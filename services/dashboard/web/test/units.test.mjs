@@ -8,7 +8,7 @@ import { formatHeight } from '../src/dom.js';
 import { compareRuns, difference } from '../src/trial/angles.js';
 import { groupOf, plotLayout, splitSide, unitOf } from '../src/trial/dofs.js';
 import { interpolate, nearestIndex, parseStorage, parseTrc } from '../src/trial/opensim-files.js';
-import { humanKeypoint, warnings } from '../src/trial/quality.js';
+import { humanKeypoint, versionsText, warnings } from '../src/trial/quality.js';
 import { calibrationCameras, cutoffError, numberError, trialErrors, videoFileError } from '../src/upload/validate.js';
 
 const TRC = [
@@ -155,4 +155,15 @@ test('form checks: ranges, calibration, trials', () => {
 test('a subject with no height says it is estimated', () => {
   assert.equal(formatHeight(1.754), '1.75 m');
   assert.equal(formatHeight(null), 'height estimated');
+});
+
+test('versions are shown from the report schema: the models that ran, then the algorithms', () => {
+  const text = versionsText({
+    markerflow: '0.1.0',
+    opensim: '4.6',
+    algorithms: { ik: 'opensim-ik-2' },
+    models: { enhancer: { name: 'opencap-v0.3', version: '0.3' }, pose: { name: 'auto', version: null } },
+  });
+  assert.equal(text, 'markerflow 0.1.0 · OpenSim 4.6 · enhancer opencap-v0.3 0.3 · pose auto · ik opensim-ik-2');
+  assert.equal(versionsText(undefined), '');
 });

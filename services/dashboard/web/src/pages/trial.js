@@ -1,17 +1,20 @@
-// The trial page: 3D playback of one run's keypoints and markers, the camera videos with
-// their 2D keypoints overlaid, its joint angles with a cursor synced to the playback (one
-// clock for all three), its quality report, the trial's runs (compare two, retry a
-// failed one, process again) and downloads. Everything is read from the public API.
+// The trial page: 3D playback of one run's OpenSim skeleton, keypoints and markers, the
+// camera videos with their 2D keypoints overlaid, its joint angles with a cursor synced to
+// the playback (one clock for all three), its quality report, the trial's runs (compare two,
+// their skeletons overlaid; retry a failed one, process again) and downloads. Everything is
+// read from the public API.
 
 import { getAll, getJson, getText } from '../api.js';
 import { badge, card, formatHeight, formatNumber, h, replace } from '../dom.js';
 import { RUN_BUSY, TRIAL_BUSY, currentStep } from '../status.js';
 import { anglesPanel } from '../trial/angles.js';
+import { parseBodyTransforms } from '../trial/body-transforms.js';
 import { downloadsPanel } from '../trial/downloads.js';
 import { parseStorage, parseTrc } from '../trial/opensim-files.js';
 import { createPlayback } from '../trial/playback.js';
 import { qualityPanel } from '../trial/quality.js';
 import { processForm, runsPanel } from '../trial/runs.js';
+import { skeletonLayers } from '../trial/skeleton-layers.js';
 import { videosPanel } from '../trial/videos.js';
 import { trustPanel } from '../trial/trust.js';
 import { createViewer } from '../trial/viewer3d.js';
@@ -25,6 +28,7 @@ const PARSERS = {
   ik_errors: parseStorage,
   report_json: (text) => JSON.parse(text),
   uncertainty_json: (text) => JSON.parse(text),
+  body_transforms: parseBodyTransforms,
 };
 
 /** A run's artifacts by kind, with a signature that changes when one is added. */
@@ -97,6 +101,7 @@ export async function trialPage(ctx) {
   let shown = null; // {signature, files, byKind} of the run on screen
   let live = []; // disposers of the viewer and playback
   const cursorTargets = [];
+  let selectedPlot = null; // the joint-angle plot picked (its base name), kept across redraws
 
   const statusBox = h('div');
   const viewerBox = h('div', { class: 'viewer', id: 'viewer' });
@@ -173,8 +178,15 @@ export async function trialPage(ctx) {
     cursorTargets.length = 0;
     playback = null;
     viewer = null;
+    skeletons.clear();
   }
   ctx.onLeave(disposeLive);
+  const skeletons = skeletonLayers(viewerBox);
+  ctx.onLeave(() => skeletons.dispose());
+  const selectDofs = (columns, base) => {
+    selectedPlot = base;
+    skeletons.select(columns);
+  };
 
   function drawAngles(files, other = null) {
     const mot = files.kinematics_mot;
@@ -189,14 +201,16 @@ export async function trialPage(ctx) {
     }
     // Comparing: `files` are run A's, `other` holds run B's kinematics.
     const uncertainty = files.uncertainty_json;
+    const select = { onSelect: selectDofs, selected: selectedPlot };
     const panel = other
       ? anglesPanel(mot, {
           label: `run #${other.runId}`,
           other: { mot: other.otherMot, label: `run #${other.otherId}`, uncertainty: other.otherUncertainty },
           onSeek: seek,
           uncertainty,
+          ...select,
         })
-      : anglesPanel(mot, { onSeek: seek, uncertainty });
+      : anglesPanel(mot, { onSeek: seek, uncertainty, ...select });
     cursorTargets.push({ kind: 'angles', setCursor: panel.setCursor });
     replace(
       anglesBox,
@@ -213,13 +227,14 @@ export async function trialPage(ctx) {
     if (times && times.length) {
       playback = createPlayback(times);
       live.push(() => playback.dispose());
-      replace(controlsBox, playback.el, layerToggles());
+      replace(controlsBox, playback.el, layerToggles(Boolean(files.body_transforms)), skeletons.note);
       if (files.keypoints_trc || files.markers_trc) {
         try {
           const v = createViewer(viewerBox, { keypoints: files.keypoints_trc, markers: files.markers_trc });
           viewer = v;
           live.push(() => v.dispose());
           cursorTargets.push({ kind: 'viewer', setCursor: (t) => v.setTime(t) });
+          skeletons.set('a', files.body_transforms, loaded.runId, v);
         } catch (exc) {
           replace(viewerBox, h('p', { class: 'form-error' }, exc.message));
         }
@@ -283,16 +298,17 @@ export async function trialPage(ctx) {
     replace(videosBox, card('Videos', clock.el, panel.el));
   }
 
-  function layerToggles() {
-    const toggle = (name, label) => {
+  function layerToggles(withSkeleton) {
+    const toggle = (name, label, onChange = (on) => viewer?.setVisible(name, on)) => {
       const box = h('input', { type: 'checkbox', dataset: { layer: name } });
       box.checked = true;
-      box.addEventListener('change', () => viewer?.setVisible(name, box.checked));
+      box.addEventListener('change', () => onChange(box.checked));
       return h('label', { class: 'inline' }, box, ` ${label}`);
     };
     return h(
       'div',
       { class: 'layers' },
+      withSkeleton ? toggle('skeleton', 'skeleton', (on) => skeletons.show(on)) : null,
       toggle('keypoints', 'keypoints'),
       toggle('segments', 'segments'),
       toggle('markers', 'markers'),
@@ -317,6 +333,9 @@ export async function trialPage(ctx) {
       return;
     }
     comparing = [a, b];
+    // The skeletons follow the plots: run A's bones, and run B's over them in its colour.
+    skeletons.set('a', fa.files.body_transforms, a, viewer);
+    skeletons.set('b', fb.files.body_transforms, b, viewer);
     drawAngles(fa.files, {
       runId: a,
       otherId: b,
@@ -346,7 +365,11 @@ export async function trialPage(ctx) {
         onCompare: (a, b) => startCompare(a, b, { scroll: true }),
         onStopCompare: () => {
           comparing = null;
-          if (shown) drawAngles(shown.files);
+          skeletons.set('b', null, null, viewer);
+          if (shown) {
+            skeletons.set('a', shown.files.body_transforms, shown.runId, viewer);
+            drawAngles(shown.files);
+          }
           drawRuns();
         },
         onChanged: refresh,

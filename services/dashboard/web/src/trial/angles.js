@@ -57,10 +57,25 @@ function series(storage, columns, colors, run, dashed, unc = null) {
 
 /**
  * The joint-angles panel for `mot` (parsed .mot); with `other` ({mot, label}) both runs are
- * overlaid. Returns {el, setCursor(t)}. `onSeek(t)` moves the playback.
+ * overlaid. Returns {el, setCursor(t)}. `onSeek(t)` moves the playback. Clicking a plot
+ * selects it (its title again: none): `onSelect(columns, base)` gets its DOF columns and
+ * base name, or ([], null); `selected`: the base to select at first.
  */
-export function anglesPanel(mot, { label = '', other = null, onSeek = null, uncertainty = null } = {}) {
+export function anglesPanel(
+  mot,
+  { label = '', other = null, onSeek = null, uncertainty = null, onSelect = null, selected = null } = {},
+) {
   const plots = [];
+  const cards = new Map(); // plot base -> {el, columns}
+  let chosen = null;
+  const select = (base) => {
+    chosen = cards.has(base) ? base : null;
+    for (const [b, c] of cards) {
+      c.el.classList.toggle('selected', b === chosen);
+      c.el.dataset.selected = String(b === chosen);
+    }
+    onSelect?.(chosen ? cards.get(chosen).columns : [], chosen);
+  };
   const layout = plotLayout(mot, { alsoShow: other ? movingColumns(other.mot) : null });
   const hidden = mot.columns.length - layout.reduce((n, g) => n + g.plots.reduce((m, p) => m + p.columns.length, 0), 0);
   const diffs = other ? new Map(compareRuns(mot, other.mot).map((d) => [d.column, d])) : null;
@@ -88,6 +103,11 @@ export function anglesPanel(mot, { label = '', other = null, onSeek = null, unce
           const badges = p.columns.map(({ column, side }) => dofBadge(uncertainty, column, side)).filter(Boolean);
           if (badges.length) plot.el.querySelector('figcaption').append(' ', ...badges);
           plots.push(plot);
+          cards.set(p.base, { el: plot.el, columns: p.columns.map((c) => c.column) });
+          plot.el.addEventListener('pointerdown', (event) => {
+            const onTitle = event.target.closest?.('figcaption');
+            select(onTitle && chosen === p.base ? null : p.base);
+          });
           return plot.el;
         }),
       ),
@@ -107,11 +127,14 @@ export function anglesPanel(mot, { label = '', other = null, onSeek = null, unce
         [uncertainty, other.uncertainty],
       )
     : null;
+  if (selected && cards.has(selected)) select(selected);
   return {
     el: h('div', { class: 'angles' }, compareTable, sections, note),
     setCursor(t) {
       for (const p of plots) p.setCursor(t);
     },
+    /** The selected plot's base name (e.g. "hip_flexion"), or null. */
+    selected: () => chosen,
   };
 }
 

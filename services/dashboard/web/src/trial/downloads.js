@@ -1,10 +1,11 @@
-// Downloads of a run's files (TRC, MOT, scaled OSIM, report, IK errors) and the session zip.
+// Downloads of a run's files (TRC, C3D, MOT, scaled OSIM, report, IK errors) and the session zip.
 
 import { download } from '../api.js';
 import { card, h, replace } from '../dom.js';
 
 const LABELS = [
   ['markers_trc', 'Markers (TRC)'],
+  ['markers_c3d', 'Markers (C3D)'],
   ['keypoints_trc', 'Keypoints (TRC)'],
   ['kinematics_mot', 'Kinematics (MOT)'],
   ['scaled_osim', 'Scaled model (OSIM)'],

@@ -141,6 +141,7 @@ export function linePlot({ title, unit, series, onSeek = null, testId = null }) 
       const px = t >= box.t0 && t <= box.t1 ? x(t) : -10;
       cursor.setAttribute('x1', px);
       cursor.setAttribute('x2', px);
+      cursor.dataset.t = String(t); // the time it marks, for the browser tests
     },
   };
 }

@@ -149,9 +149,7 @@ export function qualityPanel(report, ikErrors, { onSeek = null } = {}) {
     h(
       'dd',
       { class: 'small' },
-      Object.entries(report.versions ?? {})
-        .map(([k, v]) => `${k} ${typeof v === 'object' ? JSON.stringify(v) : v}`)
-        .join(' · '),
+      versionsText(report.versions),
     ),
   );
   const el = card(
@@ -173,4 +171,20 @@ export function qualityPanel(report, ikErrors, { onSeek = null } = {}) {
     plot ? h('div', { class: 'plot-grid wide' }, plot.el) : null,
   );
   return { el, setCursor: (t) => plot?.setCursor(t) };
+}
+
+/** The report's versions (pipeline/report.py `Versions`): markerflow, OpenSim, the models that
+ * ran, then each algorithm's version. */
+export function versionsText(versions) {
+  if (!versions) return '';
+  const models = Object.entries(versions.models ?? {}).map(
+    ([role, m]) => `${role} ${m.name}${m.version ? ` ${m.version}` : ''}`,
+  );
+  const algorithms = Object.entries(versions.algorithms ?? {}).map(([k, v]) => `${k} ${v}`);
+  return [
+    `markerflow ${versions.markerflow}`,
+    `OpenSim ${versions.opensim}`,
+    ...models,
+    ...algorithms,
+  ].join(' · ');
 }

@@ -1,6 +1,7 @@
 // 3D playback with three.js: triangulated keypoints (with segments between them) and the
 // enhancer's anatomical markers, over a floor grid and axes in the Y-up frame, with an
-// orbit camera. Renders on demand: when the frame or the camera changes.
+// orbit camera; more layers (the OpenSim skeleton) can be added. Renders on demand: when the
+// frame or the camera changes.
 
 import * as THREE from '../../vendor/three/three.module.js';
 import { OrbitControls } from '../../vendor/three/OrbitControls.js';
@@ -63,7 +64,8 @@ class PointLayer {
 
 /**
  * Draw `keypoints` and `markers` (parsed TRCs; either may be null) in `container`.
- * Returns {canvas, setTime(t), setVisible(layer, on), dispose()}.
+ * Returns {canvas, setTime(t), setVisible(layer, on), addLayer(name, layer), removeLayer(name),
+ * render(), dispose()}.
  */
 export function createViewer(container, { keypoints, markers }) {
   let renderer;
@@ -147,12 +149,14 @@ export function createViewer(container, { keypoints, markers }) {
   observer.observe(container);
 
   // Layers are placed by time: the markers file may not have the keypoints' frames.
+  let time = base.times[0] ?? 0;
   const showTime = (t) => {
+    time = t;
     frame = nearestIndex(base.times, t);
     for (const layer of Object.values(layers)) layer.show(t);
     render();
   };
-  showTime(base.times[0] ?? 0);
+  showTime(time);
   resize();
 
   return {
@@ -166,6 +170,21 @@ export function createViewer(container, { keypoints, markers }) {
       layers[name].mesh.visible = on;
       render();
     },
+    /** Add (or replace) a layer {mesh, show(t)} drawn from now on, e.g. a skeleton. */
+    addLayer(name, layer) {
+      layers[name]?.mesh.removeFromParent();
+      layers[name] = layer;
+      scene.add(layer.mesh);
+      layer.show(time);
+      render();
+    },
+    removeLayer(name) {
+      layers[name]?.mesh.removeFromParent();
+      delete layers[name];
+      render();
+    },
+    /** Draw again (after a layer changed by itself, e.g. its meshes loaded). */
+    render,
     dispose() {
       observer.disconnect();
       controls.dispose();
