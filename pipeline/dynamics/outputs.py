@@ -62,7 +62,9 @@ class GroundLoads:
 def ground_loads(result: TrackingResult) -> GroundLoads:
     """Sum each foot's contact forces (OpenSim's ``createExternalLoadsTableForGait``) and
     re-express the wrench at a centre of pressure on the floor (y = floor height)."""
-    right, left = (osim.StdVectorString(list(result.contact.force_paths[s])) for s in SIDES)
+    # Plain lists, which SWIG converts itself: a StdVectorString proxy failed the overload's
+    # type check in a process that had run the C3D tests first (SWIG's shared type tables).
+    right, left = (list(result.contact.force_paths[s]) for s in SIDES)
     try:
         table = osim.createExternalLoadsTableForGait(result.model, result.solution, right, left)
     except RuntimeError as exc:

@@ -287,7 +287,9 @@ def _report(ctx: RunContext, run: dict[str, Any]) -> dict[str, Any]:
         # A step finished before files named their entry: pose-cam<i> holds its camera.
         doc.setdefault("entry", step_entry("pose", camera) if camera else path.stem)
         done.append(doc)
-    results = {d["entry"]: d["result"] for d in done}
+    order = {name: i for i, name in enumerate(s.name for s in STEP_OF.values())}
+    done.sort(key=lambda d: (order.get(d["entry"].partition(":")[0], len(order)), d["entry"]))
+    results = {d["entry"]: d["result"] for d in done}  # in the table's order, as the CLI's
     asked = run["model_versions"].get("enhancer")
     return trial_report(
         trial=ctx.trial_name,

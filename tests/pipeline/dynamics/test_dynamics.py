@@ -23,6 +23,7 @@ from pipeline.dynamics.outputs import read_table
 from pipeline.dynamics.tracking import TIME_GRID_S, TrackingResult, build_model, track
 from pipeline.errors import DynamicsError, PipelineError
 from pipeline.io.mot import read_mot
+from pipeline.opensim.setup import opensim_log
 
 DATA = Path(__file__).resolve().parents[2] / "data/opensim-gait10dof18musc"
 MODEL, IK = DATA / "subject01.osim", DATA / "subject01_walk_IK.mot"
@@ -47,8 +48,11 @@ def outputs(tmp_path_factory: pytest.TempPathFactory) -> DynamicsOutputs:
     return estimate_dynamics(MODEL, IK, REDUCED, tmp_path_factory.mktemp("dynamics"), "walk")
 
 
-def test_each_foot_gets_six_spheres_on_calcn_and_toes_sized_from_the_scaled_foot() -> None:
-    model, contact = build_model(MODEL, REDUCED)
+def test_each_foot_gets_six_spheres_on_calcn_and_toes_sized_from_the_scaled_foot(
+    tmp_path: Path,
+) -> None:
+    with opensim_log(tmp_path / "build.log"):  # not ./opensim.log beside the model
+        model, contact = build_model(MODEL, REDUCED)
     state = model.initSystem()
     geometry = model.getContactGeometrySet()
     scale = 1.02708  # subject01.osim's foot geometry scale
