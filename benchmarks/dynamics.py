@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.dynamics.config import DynamicsConfig
+from pipeline.config import RunConfig
 from pipeline.dynamics.contact import SIDES
 from pipeline.dynamics.estimate import GRAVITY_M_S2, DynamicsOutputs, estimate_dynamics
 from pipeline.dynamics.outputs import (
@@ -44,6 +44,7 @@ from pipeline.dynamics.outputs import (
     solution_moments,
 )
 from pipeline.io.trc import read_trc
+from pipeline.stage_configs import DynamicsConfig
 
 DATA_DIR = Path(__file__).resolve().parents[2] / "shared/dynamics/opensim-gait10dof18musc"
 MODEL, IK, PLATES, PLATES_XML, ID_REF = (
@@ -354,7 +355,8 @@ def main(argv: list[str] | None = None) -> DynamicsBench:
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
     overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
-    dynamics = DynamicsConfig(**{"mode": "torque", **overrides})
+    # Through the run config's one validator, as a run's settings are.
+    dynamics = RunConfig.from_dict({"dynamics": {"mode": "torque", **overrides}}).dynamics
     bench = run(
         DynamicsBenchConfig(
             data_dir=args.data,

@@ -25,6 +25,7 @@ from pipeline.parallel import default_workers
 from pipeline.stage_configs import (
     MAX_TASK_WEIGHT,
     CalibrationConfig,
+    DynamicsConfig,
     EnhancerConfig,
     FilterConfig,
     IKConfig,
@@ -73,6 +74,7 @@ class RunConfig:
     scaling: ScalingConfig = field(default_factory=ScalingConfig)
     ik: IKConfig = field(default_factory=IKConfig)
     uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
     #: Processes for IK (a trial cut into chunks) and for the dynamic trials of a session; one
     #: per core by default. A resource: not stored, not hashed, not in ``to_dict``.
     ik_workers: int = field(default_factory=default_workers, metadata={"stored": False})
@@ -218,6 +220,38 @@ LIMITS: dict[str, Limits] = {
     ),
     "uncertainty.poorly_observed_deg": Limits(gt=0, le=180),
     "uncertainty.seed": Limits(ge=0, le=2**31 - 1),
+    "dynamics.mode": Limits(
+        description="'torque' estimates ground reaction forces and joint moments by tracking "
+        "the IK with Moco; 'off' skips it ('muscle' is not built yet)"
+    ),
+    "dynamics.window_start_s": Limits(ge=0, description="seconds, or 'auto': the IK's start"),
+    "dynamics.window_end_s": Limits(
+        gt=0, description="seconds, or 'auto': max_window_s after the start, within the IK"
+    ),
+    "dynamics.max_window_s": Limits(gt=0, le=30),
+    "dynamics.padding_s": Limits(ge=0, le=1),
+    "dynamics.mesh_intervals": Limits(ge=2, le=1000),
+    "dynamics.max_iterations": Limits(ge=1, le=100_000),
+    "dynamics.convergence_tolerance": Limits(gt=0, le=1),
+    "dynamics.constraint_tolerance": Limits(gt=0, le=1),
+    "dynamics.coordinate_filter_hz": Limits(gt=0, le=100),
+    "dynamics.tracking_weight": Limits(ge=0, le=1e6),
+    "dynamics.effort_weight": Limits(ge=0, le=1e6),
+    "dynamics.reserve_optimal_force_nm": Limits(gt=0, le=1e5),
+    "dynamics.residual_optimal_force": Limits(ge=0, le=1e5),
+    "dynamics.floor_height_m": Limits(
+        ge=-2, le=2, description="metres in the model's ground frame, or 'auto'"
+    ),
+    "dynamics.belt_speed_m_s": Limits(ge=-10, le=10, description="treadmill belt, along +x"),
+    "dynamics.contact_sphere_radius_m": Limits(gt=0, le=0.2),
+    "dynamics.contact_stiffness_n_per_m": Limits(gt=0, le=1e9),
+    "dynamics.contact_dissipation_s_per_m": Limits(ge=0, le=100),
+    "dynamics.static_friction": Limits(ge=0, le=5),
+    "dynamics.dynamic_friction": Limits(ge=0, le=5),
+    "dynamics.viscous_friction": Limits(ge=0, le=5),
+    "dynamics.transition_velocity_m_s": Limits(gt=0, le=10),
+    "dynamics.solver_threads": Limits(ge=1, le=64),
+    "dynamics.welded_joints": Limits(description="joint names; those the model lacks are ignored"),
     "ik.accuracy": Limits(gt=0, le=1),
     "ik.task_weights": Limits(
         description="[name, weight] pairs overriding the IK setup's weights; each weight "
@@ -331,8 +365,18 @@ def _typed(tp: Any, value: Any, path: str) -> Any:
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
-        (inner,) = [a for a in args if a is not type(None)]
-        return _typed(inner, value, path)
+        arms = [a for a in args if a is not type(None)]
+        for arm in arms[:-1]:  # e.g. float | Literal["auto"]: the first arm that reads it
+            try:
+                return _typed(arm, value, path)
+            except ConfigError:
+                continue
+        try:
+            return _typed(arms[-1], value, path)
+        except ConfigError:
+            if len(arms) == 1:
+                raise
+            raise ConfigError(path, f"must be {_arms_text(arms)}, got {value!r}") from None
     if origin is Literal:
         if value not in args:
             raise ConfigError(path, f"must be one of {', '.join(map(repr, args))}, got {value!r}")
@@ -366,6 +410,15 @@ def _typed(tp: Any, value: Any, path: str) -> Any:
             raise ConfigError(path, f"must be a string, got {_kind(value)}")
         return value
     raise ConfigError(path, f"has a type the config cannot read: {tp!r}")
+
+
+def _arms_text(arms: list[Any]) -> str:
+    names = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
+    words = [
+        " or ".join(map(repr, get_args(a))) if get_origin(a) is Literal else names.get(a, str(a))
+        for a in arms
+    ]
+    return " or ".join(words)
 
 
 def _plain(value: Any) -> Any:

@@ -122,6 +122,22 @@ class UncertaintyResult(_Result):
     poorly_observed: list[str] = []
 
 
+class DynamicsResult(_Result):
+    """The dynamics step (pipeline.dynamics.step): the solve and the loads' scale."""
+
+    mode: str
+    status: str
+    iterations: int
+    solve_s: float
+    window_s: list[float]
+    floor_height_m: float
+    body_weight_n: float
+    height_m: float | None = None
+    #: "%BW*ht" (moments normalised by body weight x height) or "N*m"
+    moment_unit: str
+    peak_vertical_grf_pct_bw: dict[str, float]
+
+
 class Steps(BaseModel):
     """Each step's result, by name; a per-camera step's by camera. A step not run is None."""
 
@@ -133,6 +149,7 @@ class Steps(BaseModel):
     scaling: ScalingResult | None = None
     ik: IkResult | None = None
     uncertainty: UncertaintyResult | None = None
+    dynamics: DynamicsResult | None = None
 
 
 class ModelVersion(BaseModel):
@@ -351,6 +368,7 @@ __all__ = [
     "TrialReport",
     "TriangulationResult",
     "UncertaintyResult",
+    "DynamicsResult",
     "read_report",
     "report_versions",
     "step_entry",

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Final, Literal
 
 from pipeline.errors import (
+    DynamicsError,
     FilteringError,
     InverseKinematicsError,
     ScalingError,
@@ -296,3 +297,90 @@ class CalibrationConfig:
     loss_px: float = 3.0
     prior_mm: float = 20.0
     prior_deg: float = 1.0
+
+
+# Dynamics (pipeline.dynamics).
+
+WELDED_JOINTS: Final = (
+    "subtalar_r",
+    "subtalar_l",
+    "mtp_r",
+    "mtp_l",
+    "radioulnar_r",
+    "radioulnar_l",
+    "radius_hand_r",
+    "radius_hand_l",
+    "head_torso",
+    "acromial_r",
+    "acromial_l",
+    "elbow_r",
+    "elbow_l",
+)
+
+DynamicsMode = Literal["off", "torque", "muscle"]
+#: A window bound in seconds, or "auto": the IK's own start/end (capped by ``max_window_s``).
+WindowBound = float | Literal["auto"]
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    """The dynamics step (pipeline.dynamics, docs/dynamics.md): ``mode`` "off" skips it (the
+    run is as it was without dynamics); "torque" drives every joint with a coordinate
+    actuator (``reserve_optimal_force_nm`` per unit control) and lets only foot-ground contact
+    hold the body up, unless ``residual_optimal_force`` > 0 adds pelvis residuals; "muscle"
+    is refused (not built yet). The tracked window is ``window_start_s``..``window_end_s``
+    (or "auto"), solved on ``mesh_intervals`` Hermite-Simpson intervals, with ``padding_s``
+    more on each side where the kinematics allow (solved, not reported).
+    ``tracking_weight`` weighs the coordinate (value and speed) tracking, ``effort_weight``
+    the squared actuator controls. ``floor_height_m``: the floor's height in the model's
+    ground frame, or "auto" (where the tracked kinematics get body weight on average);
+    ``belt_speed_m_s``, for treadmill trials, the belt's speed along +x in the direction of
+    walking. The contact follows opencap-processing (6 spheres per foot of 32 mm, 1e6 N/m,
+    2 s/m, friction 0.8/0.8/0.5, 0.2 m/s); the filter and weights were set on bench dynamics
+    (docs/dynamics.md has the sweep)."""
+
+    mode: DynamicsMode = "off"
+    window_start_s: WindowBound = "auto"
+    window_end_s: WindowBound = "auto"
+    max_window_s: float = 2.0
+    padding_s: float = 0.1
+    mesh_intervals: int = 50
+    max_iterations: int = 1000
+    convergence_tolerance: float = 1e-2
+    constraint_tolerance: float = 1e-3
+    coordinate_filter_hz: float = 12.0
+    tracking_weight: float = 10.0
+    effort_weight: float = 2.0
+    reserve_optimal_force_nm: float = 150.0
+    residual_optimal_force: float = 0.0
+    floor_height_m: float | Literal["auto"] = "auto"
+    belt_speed_m_s: float = 0.0
+    contact_sphere_radius_m: float = 0.032
+    contact_stiffness_n_per_m: float = 1e6
+    contact_dissipation_s_per_m: float = 2.0
+    static_friction: float = 0.8
+    dynamic_friction: float = 0.8
+    viscous_friction: float = 0.5
+    transition_velocity_m_s: float = 0.2
+    #: Moco's implicit multibody dynamics instead of explicit forward dynamics: off, as on the
+    #: tests' reduced problem it ran 1000 iterations unconverged where explicit took 85.
+    implicit_dynamics: bool = False
+    #: CasADi threads for the model's function evaluations (1: none in parallel).
+    solver_threads: int = 1
+    #: Joints welded for the solve at their mean pose over the window (those the model has;
+    #: their coordinates are not tracked): the feet's subtalar and toe joints, as in the
+    #: walking example the settings were set on, and the arms and head. With the arms free,
+    #: the Pose2Sim model's solve did not converge (a synthetic stance: restoration after 40
+    #: iterations; welded: 12 iterations, 5 s, vertical GRF 99.9 %BW).
+    welded_joints: tuple[str, ...] = WELDED_JOINTS
+
+    def __post_init__(self) -> None:
+        # Bounds of single fields are pipeline.config.LIMITS'; these span fields or modes.
+        if self.mode == "muscle":
+            raise DynamicsError("mode 'muscle' is not built yet; use 'torque'")
+        start, end = self.window_start_s, self.window_end_s
+        if start != "auto" and end != "auto" and float(end) <= float(start):
+            raise DynamicsError(
+                f"the window ends (window_end_s {end}) before it starts (window_start_s "
+                f"{start}); swap them"
+            )

@@ -36,6 +36,11 @@ ARTIFACT_EXTENSIONS: dict[ArtifactKind, str] = {
     ArtifactKind.VIEWS_2D: "npz",
     ArtifactKind.UNCERTAINTY_JSON: "json",
     ArtifactKind.BODY_TRANSFORMS: "json",
+    ArtifactKind.GRF_MOT: "mot",
+    ArtifactKind.GRF_XML: "xml",
+    ArtifactKind.JOINT_MOMENTS_STO: "sto",
+    ArtifactKind.INVERSE_DYNAMICS_STO: "sto",
+    ArtifactKind.DYNAMICS_JSON: "json",
 }
 #: What each kind of upload is stored as (first: the default). Keypoints are an NPZ or a zip
 #: of one camera's OpenPose JSON folder, kept as what they are.

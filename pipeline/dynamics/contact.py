@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import opensim as osim
 
-from pipeline.dynamics.config import DynamicsConfig
 from pipeline.errors import DynamicsError
+from pipeline.stage_configs import DynamicsConfig
 
 SIDES: tuple[str, ...] = ("r", "l")
 #: The reference foot's uniform scale, at which the locations below were set.

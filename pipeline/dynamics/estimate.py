@@ -1,6 +1,7 @@
 """The dynamics step's body: track the IK, then write the loads, the joint moments, inverse
 dynamics with the estimated loads (file layouts: pipeline.dynamics.outputs) and
-``<name>_dynamics.json``: the solver's status, iterations and time, with the config."""
+``<name>.json``: the solver's status, iterations and time, with the config, and the loads and
+moments normalised (%BW, %BW·ht) as the dashboard plots them."""
 
 from __future__ import annotations
 
@@ -9,10 +10,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.dynamics.config import DynamicsConfig
+import numpy as np
+
+from pipeline.dynamics.contact import SIDES
 from pipeline.dynamics.outputs import (
     GroundLoads,
     ground_loads,
+    read_table,
     run_inverse_dynamics,
     write_external_loads_xml,
     write_grf_mot,
@@ -21,6 +25,7 @@ from pipeline.dynamics.outputs import (
 from pipeline.dynamics.tracking import TrackingResult, track
 from pipeline.io.atomic import write_json_atomic
 from pipeline.io.mot import read_mot
+from pipeline.stage_configs import DynamicsConfig
 
 GRAVITY_M_S2 = 9.80665
 
@@ -47,9 +52,11 @@ def estimate_dynamics(
     config: DynamicsConfig,
     out_dir: Path | str,
     name: str = "trial",
+    height_m: float | None = None,
 ) -> DynamicsOutputs:
     """Loads and moments for ``ik_mot`` (degrees/metres, the scaled model's coordinates) on
-    the scaled model, over the config's window. Raises DynamicsError on any failure."""
+    the scaled model, over the config's window; ``height_m`` normalises the moments
+    (%BW·ht; None: in N·m only). Raises DynamicsError on any failure."""
     start = time.perf_counter()
     out = Path(out_dir)
     coords = read_mot(ik_mot)
@@ -67,7 +74,12 @@ def estimate_dynamics(
         config.coordinate_filter_hz,
     )
     mass = result.model.getTotalMass(result.model.initSystem())
-    summary_json = write_json_atomic(out / f"{name}_dynamics.json", solve_summary(result, config))
+    body_weight = mass * GRAVITY_M_S2
+    summary = {
+        **solve_summary(result, config),
+        **normalised(loads, moments, id_sto, body_weight, height_m),
+    }
+    summary_json = write_json_atomic(out / f"{name}.json", summary)
     return DynamicsOutputs(
         tracking=result,
         loads=loads,
@@ -76,13 +88,13 @@ def estimate_dynamics(
         moments_sto=moments,
         id_sto=id_sto,
         summary_json=summary_json,
-        body_weight_n=mass * GRAVITY_M_S2,
+        body_weight_n=body_weight,
         seconds=time.perf_counter() - start,
     )
 
 
 def solve_summary(result: TrackingResult, config: DynamicsConfig) -> dict[str, Any]:
-    """What the run records of the solve (``<name>_dynamics.json``), with the config it ran."""
+    """What the run records of the solve (``<name>.json``), with the config it ran."""
     return {
         "status": result.status,
         "success": result.success,
@@ -93,4 +105,55 @@ def solve_summary(result: TrackingResult, config: DynamicsConfig) -> dict[str, A
         "mesh_intervals": result.mesh_intervals,
         "floor_height_m": result.contact.floor_height_m,
         "config": asdict(config),
+    }
+
+
+def _rounded(values: np.ndarray, scale: float) -> list[float]:
+    return [round(float(v), 3) for v in values * scale]
+
+
+def normalised(
+    loads: GroundLoads,
+    moments_sto: Path,
+    id_sto: Path,
+    body_weight_n: float,
+    height_m: float | None,
+) -> dict[str, Any]:
+    """Per foot the force on it in %BW (x forward, y up, z right, as the kinematics' ground),
+    its vertical peak, and each joint's moment in %BW·ht from the solve's torques and from
+    inverse dynamics with the estimated loads (rotational coordinates; no height: N·m)."""
+    to_bw = 100.0 / body_weight_n
+    grf = {
+        side: {a: _rounded(loads.force_n[:, i, k], to_bw) for k, a in enumerate("xyz")}
+        for i, side in enumerate(SIDES)
+    }
+    peaks = {
+        side: round(float(loads.force_n[:, i, 1].max() * to_bw), 2) for i, side in enumerate(SIDES)
+    }
+    to_bw_ht = to_bw / height_m if height_m else 1.0
+
+    def moments(path: Path) -> tuple[list[float], dict[str, list[float]]]:
+        table = read_table(path)
+        cols = {
+            n.removesuffix("_moment"): _rounded(table.values[:, j], to_bw_ht)
+            for j, n in enumerate(table.names)
+            if n.endswith("_moment") and not n.startswith("pelvis_t")
+        }
+        return [round(float(t), 4) for t in table.times], cols
+
+    tracking_times, tracking = moments(moments_sto)
+    id_times, inverse = moments(id_sto)
+    return {
+        "body_weight_n": round(body_weight_n, 2),
+        "height_m": height_m,
+        "moment_unit": "%BW*ht" if height_m else "N*m",
+        "peak_vertical_grf_pct_bw": peaks,
+        "series": {
+            "times_s": [round(float(t), 4) for t in loads.times],
+            "grf_pct_bw": grf,
+            "moments_times_s": tracking_times,
+            "moments": tracking,
+            "id_times_s": id_times,
+            "id_moments": inverse,
+        },
     }

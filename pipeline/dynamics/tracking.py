@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 import opensim as osim
 
-from pipeline.dynamics.config import DynamicsConfig
 from pipeline.dynamics.contact import (
     FootContact,
     add_foot_contact,
@@ -36,6 +35,7 @@ from pipeline.dynamics.contact import (
 from pipeline.errors import DynamicsError
 from pipeline.opensim.model import load_model
 from pipeline.opensim.setup import opensim_log
+from pipeline.stage_configs import DynamicsConfig
 from pipeline.trajectories import Coordinates
 
 log = logging.getLogger(__name__)
@@ -71,30 +71,50 @@ class TrackingResult:
     reference_start_s: float
 
 
-def build_model(model_path: Path | str, config: DynamicsConfig) -> tuple[osim.Model, FootContact]:
-    """The scaled model with foot contact and, for ``torque``, joint torques for muscles."""
+def build_model(
+    model_path: Path | str, config: DynamicsConfig, hold: Coordinates | None = None
+) -> tuple[osim.Model, FootContact, frozenset[str]]:
+    """The scaled model with foot contact, ``welded_joints`` welded (at ``hold``'s mean value
+    of their coordinates, else their defaults) and, for ``torque``, joint torques for
+    muscles; with the coordinates the welds removed (not tracked)."""
     if config.mode != "torque":
         raise DynamicsError(
             f"dynamics.mode {config.mode!r} has no tracking problem here yet; use 'torque'"
         )
     model = load_model(model_path)
     contact = add_foot_contact(model, config)
-    processor = osim.ModelProcessor(model)
-    processor.append(osim.ModOpRemoveMuscles())
-    # Unbounded controls: the effort goal, not a bound, keeps the torques physiological.
-    processor.append(osim.ModOpAddReserves(config.reserve_optimal_force_nm, np.inf, True, True))
-    if config.residual_optimal_force > 0:
-        processor.append(
-            osim.ModOpAddResiduals(
-                config.residual_optimal_force, config.residual_optimal_force, np.inf
-            )
-        )
+    joints = model.getJointSet()
+    welds = [
+        name
+        for name in config.welded_joints
+        if joints.contains(name) and joints.get(name).numCoordinates() > 0
+    ]
+    removed = frozenset(
+        joints.get(n).get_coordinates(i).getName()
+        for n in welds
+        for i in range(joints.get(n).numCoordinates())
+    )
+    if hold is not None:
+        _hold_at_mean(model, hold, removed)
     try:
+        processor = osim.ModelProcessor(model)
+        if welds:
+            # Plain list: SWIG converts it (a StdVectorString proxy can fail its type check).
+            processor.append(osim.ModOpReplaceJointsWithWelds(list(welds)))
+        processor.append(osim.ModOpRemoveMuscles())
+        # Unbounded controls: the effort goal, not a bound, keeps the torques physiological.
+        processor.append(osim.ModOpAddReserves(config.reserve_optimal_force_nm, np.inf, True, True))
+        if config.residual_optimal_force > 0:
+            processor.append(
+                osim.ModOpAddResiduals(
+                    config.residual_optimal_force, config.residual_optimal_force, np.inf
+                )
+            )
         processed = processor.process()
     except RuntimeError as exc:
         raise DynamicsError(f"cannot prepare {model_path} for tracking: {exc}") from exc
     processed.initSystem()
-    return processed, contact
+    return processed, contact, removed
 
 
 def reference_table(
@@ -150,6 +170,26 @@ def resolve_window(
     return window, solved
 
 
+def _hold_at_mean(model: osim.Model, coords: Coordinates, names: frozenset[str]) -> None:
+    """A welded joint keeps its coordinates' default values: set them to the motion's mean."""
+    coord_set = model.getCoordinateSet()
+    for j, name in enumerate(coords.names):
+        if name not in names:
+            continue
+        mean = float(np.nanmean(coords.values[:, j]))
+        coordinate = coord_set.get(name)
+        if coordinate.getMotionType() == osim.Coordinate.Rotational:
+            mean = math.radians(mean)
+        # IK may leave a coordinate outside its range (unclamped); a default may not be.
+        lo, hi = coordinate.getRangeMin(), coordinate.getRangeMax()
+        coordinate.setDefaultValue(min(max(mean, lo), hi))
+
+
+def _without(coords: Coordinates, names: frozenset[str]) -> Coordinates:
+    keep = [j for j, n in enumerate(coords.names) if n not in names]
+    return Coordinates(tuple(coords.names[j] for j in keep), coords.values[:, keep], coords.times)
+
+
 def _on_grid(t: float, rounding: Callable[[float], int]) -> float:
     return rounding(t / TIME_GRID_S) * TIME_GRID_S
 
@@ -161,21 +201,23 @@ def track(
     out_dir: Path | str,
     name: str = "trial",
 ) -> TrackingResult:
-    """Solve the tracking problem; write ``<name>_dynamics_solution.sto``, OpenSim's log
-    ``<name>_dynamics.log`` and IPOPT's ``<name>_ipopt.log``. An unconverged solve raises
-    DynamicsError with IPOPT's status (its last iterate goes to ``..._unconverged.sto``)."""
+    """Solve the tracking problem; write ``<name>_solution.sto``, OpenSim's log
+    ``<name>_moco.log`` and IPOPT's ``<name>_ipopt.log``. An unconverged solve raises
+    DynamicsError with IPOPT's status (its last iterate goes to ``<name>_unconverged.sto``)."""
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     model_path = Path(model_path).resolve()
-    log_path = out / f"{name}_dynamics.log"
+    log_path = out / f"{name}_moco.log"
     ipopt_path = out / f"{name}_ipopt.log"
     with opensim_log(log_path):
         # Moco puts a stop-file ("delete_this_to_stop_optimization...") in the working
         # directory; opensim_log restores the directory afterwards.
         os.chdir(out)
-        model, contact = build_model(model_path, config)
         window, solved = resolve_window(coords.times, config)
-        reference = tracked_reference(model, coords, config)
+        inside = (coords.times >= solved[0] - EDGE_MARGIN_S) & (coords.times <= solved[1])
+        held = Coordinates(coords.names, coords.values[inside], coords.times[inside])
+        model, contact, welded = build_model(model_path, config, held)
+        reference = tracked_reference(model, _without(coords, welded), config)
         if config.floor_height_m == "auto":
             height = floor_for_body_weight(model, contact, reference, window)
             contact = move_floor(model, contact, height)
@@ -191,9 +233,9 @@ def track(
     solution.unseal()  # a failed solution is sealed; its status and iterations are still told
     status = solution.getStatus()
     iterations = int(solution.getNumIterations())
-    solution_path = out / f"{name}_dynamics_solution.sto"
+    solution_path = out / f"{name}_solution.sto"
     if not success:
-        solution.write(str(out / f"{name}_dynamics_unconverged.sto"))
+        solution.write(str(out / f"{name}_unconverged.sto"))
         raise DynamicsError(
             f"the tracking solve did not converge: IPOPT status {status} after {iterations} "
             f"iterations ({seconds:.0f} s, {config.mesh_intervals} mesh intervals, solved "

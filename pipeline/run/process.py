@@ -310,7 +310,7 @@ def _run_trial(
 ) -> dict[str, Any]:
     work = _working(trial)
     if steps is None:
-        steps = steps_for(role(trial.kind))
+        steps = steps_for(role(trial.kind), config)
     run_steps(work, _plan(steps, session, trial, out, config), trial, progress)
     return work
 
@@ -354,7 +354,7 @@ def _scaled_on_dynamic_trials(
     """No static trial: the dynamic trials up to their markers (in order: the first one's
     height estimate serves the rest), the once-per-session steps (scaling on the frames where
     they stand), then the rest of each (IK)."""
-    before, shared, after = split_at_session(steps_for("self_scaling"))
+    before, shared, after = split_at_session(steps_for("self_scaling", config))
     works = {t.name: _run_trial(session, t, out, config, progress, before) for t in dynamic}
     scaling: dict[str, Any] = {"status": "done", "steps": {}, "seconds": {}}
     run_steps(scaling, _plan(shared, session, dynamic[0], out, config), dynamic[0], progress)

@@ -68,6 +68,10 @@ class File:
         return base / self.name.format(camera=camera)
 
 
+def _always(_config: RunConfig) -> bool:
+    return True
+
+
 @dataclass(frozen=True)
 class Step:
     name: str
@@ -93,6 +97,9 @@ class Step:
     per_session: bool = False
     #: it takes the scaled model (the static trial's, or the run's own): StepInputs.model
     needs_model: bool = False
+    #: whether a run with this config has the step at all (a step a setting turns off is
+    #: left out of the plan, the run's steps and its report, so the run is as without it)
+    enabled: Callable[[RunConfig], bool] = _always
 
     @property
     def recorded(self) -> tuple[str, ...]:
@@ -139,6 +146,16 @@ def _uncertainty(i: StepInputs) -> dict[str, Any]:
     from pipeline.uncertainty.step import step_uncertainty
 
     return step_uncertainty(i.session, i.trial, i.out, i.config, i.model)
+
+
+def _dynamics(i: StepInputs) -> dict[str, Any]:
+    from pipeline.dynamics.step import step_dynamics
+
+    return step_dynamics(i.session, i.trial, i.out, i.config, i.model)
+
+
+def _dynamics_on(config: RunConfig) -> bool:
+    return config.dynamics.mode != "off"
 
 
 STEPS: tuple[Step, ...] = (
@@ -208,13 +225,39 @@ STEPS: tuple[Step, ...] = (
         roles=frozenset({"dynamic", "self_scaling"}),
         needs_model=True,
     ),
+    # A Moco solve: 8-15 s for a gait cycle of the 10-DOF walking example, minutes for a 3D
+    # model over 2 s; off by default (dynamics.mode).
+    Step(
+        "dynamics",
+        _dynamics,
+        reads=("kinematics.mot", "model/scaled_lstm.osim", "model/subject_height.json"),
+        writes=(
+            File("dynamics_grf.mot", "grf_mot"),
+            File("dynamics_grf.xml", "grf_xml"),
+            File("dynamics_moments.sto", "joint_moments_sto"),
+            File("dynamics_id.sto", "inverse_dynamics_sto"),
+            File("dynamics.json", "dynamics_json"),
+        ),
+        requires=("ik",),
+        soft_s=600,
+        hard_s=720,
+        roles=frozenset({"dynamic", "self_scaling"}),
+        needs_model=True,
+        enabled=_dynamics_on,
+    ),
 )
 
 
-def steps_for(trial_role: Role) -> tuple[Step, ...]:
-    """The steps a trial in this role runs, in order (`STEPS` read at each call, so a test may
-    swap the table)."""
-    return tuple(s for s in STEPS if trial_role in s.roles)
+def steps_for(trial_role: Role, config: RunConfig) -> tuple[Step, ...]:
+    """The steps a trial in this role runs with this config, in order (`STEPS` read at each
+    call, so a test may swap the table)."""
+    return tuple(s for s in STEPS if trial_role in s.roles and s.enabled(config))
+
+
+def configured_steps(config: RunConfig) -> tuple[str, ...]:
+    """The recorded steps a run with this config may do, whatever its trial's role: a run's
+    RunSteps (a step its config turns off is not one of them)."""
+    return tuple(n for s in STEPS if s.enabled(config) for n in s.recorded)
 
 
 def recorded_steps() -> tuple[str, ...]:

@@ -32,6 +32,12 @@ LAYOUT: dict[ArtifactKind, str] = {
     ArtifactKind.KINEMATICS_MOT: "OpenSimData/Kinematics/{t}.mot",
     ArtifactKind.REPORT_JSON: "Reports/{t}_report.json",
     ArtifactKind.UNCERTAINTY_JSON: "Reports/{t}_uncertainty.json",
+    # The XML names its .mot as it was written (dynamics_grf.mot, beside it): kept so.
+    ArtifactKind.GRF_MOT: "OpenSimData/Dynamics/{t}/dynamics_grf.mot",
+    ArtifactKind.GRF_XML: "OpenSimData/Dynamics/{t}/dynamics_grf.xml",
+    ArtifactKind.JOINT_MOMENTS_STO: "OpenSimData/Dynamics/{t}/dynamics_moments.sto",
+    ArtifactKind.INVERSE_DYNAMICS_STO: "OpenSimData/Dynamics/{t}/dynamics_id.sto",
+    ArtifactKind.DYNAMICS_JSON: "Reports/{t}_dynamics.json",
 }
 CALIBRATION_PATH = "CalibrationData/calibration.json"
 MANIFEST_PATH = "manifest.json"

@@ -23,12 +23,13 @@ from pipeline.enhancement.choice import resolve_enhancer
 from pipeline.errors import ConfigError, PipelineError, PoseModelError
 from pipeline.pose.cards import get_pose_model, list_pose_models
 from pipeline.pose.source_layout import expected_layout
+from pipeline.run.steps import configured_steps
 from pipeline.stage_configs import AUTO_ENHANCER, DEFAULT_ENHANCER
 from services.api.calibration_check import camera_names
 from services.api.errors import ApiError
 from services.api.schemas.runs import RunOverrides
 from services.db import capture, runs
-from services.db.enums import RunStatus, TrialStatus, UploadKind
+from services.db.enums import RunStatus, StepName, TrialStatus, UploadKind
 from services.db.tables import Run, Trial
 from services.queue_contract import Dispatcher, DispatchError
 from services.settings import get_settings
@@ -213,6 +214,7 @@ def queue_trial(
         model_versions={**model_versions, "enhancer": enhancer},
         settings=settings,
         batch_id=batch_id,
+        steps=[StepName(n) for n in configured_steps(RunConfig.from_dict(settings))],
     )
     capture.set_trial_status(db, trial, TrialStatus.QUEUED)
     return run

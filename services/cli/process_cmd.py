@@ -21,10 +21,21 @@ if TYPE_CHECKING:  # building the report's models costs `process --help` 30 ms
     from pipeline.report import TrialReport, TriangulationResult, UncertaintyResult
 
 console = Console()
+#: The run-config section each option sets (an option given overrides a --config file's).
+OPTION_SECTIONS = {
+    "pose": "pose",
+    "selection": "cameras",
+    "sync": "sync",
+    "filter": "cutoff_hz",
+    "enhancer": "enhancer",
+    "calibration": "refine_calibration",
+    "dynamics": "dynamics",
+}
 
 
 @friendly
 def process(
+    ctx: typer.Context,
     session_dir: Annotated[Path, typer.Argument(help="Directory holding session.json.")],
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Default: SESSION/output")
@@ -49,6 +60,17 @@ def process(
     refine_calibration: Annotated[
         str, typer.Option(help=help_text("calibration.refine"))
     ] = default_of("calibration.refine"),
+    dynamics: Annotated[str, typer.Option(help=help_text("dynamics.mode"))] = default_of(
+        "dynamics.mode"
+    ),
+    config_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--config",
+            help="A run-config JSON file (docs/configuration.md): every setting, the options "
+            "above taking precedence.",
+        ),
+    ] = None,
 ) -> None:
     """Pose -> sync -> triangulation -> filtering -> enhancement -> scaling -> IK, per trial."""
     from pipeline.run.process import process_session  # heavy: only when it runs
@@ -56,17 +78,22 @@ def process(
 
     session = load_session(session_dir)
     out = output or session.root / "output"
-    doc = {
+    flags = {
         "pose": {"model": pose},
         "selection": {"cameras": [c.strip() for c in cameras.split(",") if c.strip()]},
         "sync": {"method": session.sync_method(sync)},
         "filter": {"cutoff_hz": cutoff_hz},
         "enhancer": {"model": enhancer},
         "calibration": {"refine": refine_calibration},
+        "dynamics": {"mode": dynamics},
     }
+    given = {
+        section for section, option in OPTION_SECTIONS.items() if _from_command_line(ctx, option)
+    }
+    doc = merged(config_document(config_file), flags, given)
     config = replace(RunConfig.from_dict(doc), ik_workers=ik_workers)
     n_cams = len(config.selection.cameras or session.camera_names)
-    total = planned_steps(session, n_cams)
+    total = planned_steps(session, n_cams, config)
     with step_progress() as bar:
         task = bar.add_task("process", total=total)
 
@@ -85,6 +112,8 @@ def process(
             )
         for flag in r.steps.uncertainty.flags if r.steps.uncertainty else []:
             console.print(f"[yellow]{name}[/] flagged: {flag.message}", soft_wrap=True)
+        if r.steps.dynamics is not None:
+            console.print(dynamics_line(name, r.steps.dynamics), soft_wrap=True)
     console.print(
         f"results in {out}/ (per trial: keypoints.trc, markers.trc, markers.c3d, "
         f"kinematics.mot, report.json; scaled model in {out}/model/)"
@@ -93,7 +122,56 @@ def process(
         raise typer.Exit(code=1)
 
 
-def planned_steps(session: Any, n_cameras: int) -> int:
+def dynamics_line(name: str, d: Any) -> str:
+    peaks = d.peak_vertical_grf_pct_bw
+    return (
+        f"{name} dynamics: {d.status} in {d.iterations} iterations ({d.solve_s:.0f} s), "
+        f"{d.window_s[0]:.2f}-{d.window_s[1]:.2f} s; peak vertical GRF right "
+        f"{peaks.get('r', float('nan')):.0f}, left {peaks.get('l', float('nan')):.0f} %BW "
+        "(dynamics.json, dynamics_grf.mot/.xml, dynamics_moments.sto, dynamics_id.sto)"
+    )
+
+
+def config_document(path: Path | None) -> dict[str, Any]:
+    """The ``--config`` file's document ({} without one); ConfigError naming the file."""
+    import json
+
+    from pipeline.errors import ConfigError
+
+    if path is None:
+        return {}
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError("--config", f"cannot read {path} as JSON: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ConfigError("--config", f"{path} must hold a JSON object of sections")
+    return doc
+
+
+def _from_command_line(ctx: typer.Context, option: str) -> bool:
+    # By name: typer may carry its own copy of click's ParameterSource enum.
+    source = ctx.get_parameter_source(option)
+    return source is not None and source.name == "COMMANDLINE"
+
+
+def merged(
+    doc: dict[str, Any], flags: dict[str, dict[str, Any]], given: set[str]
+) -> dict[str, Any]:
+    """The ``--config`` document with the options on top: without a file every option, with
+    one only those ``given`` on the command line (by section) and the session's sync method
+    where the file sets none."""
+    if not doc:
+        return flags
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in doc.items()}
+    for section, values in flags.items():
+        keep = section in given or (section == "sync" and "method" not in out.get(section, {}))
+        if keep and isinstance(out.setdefault(section, {}), dict):
+            out[section].update(values)
+    return out
+
+
+def planned_steps(session: Any, n_cameras: int, config: Any) -> int:
     """How many steps `process_session` reports for the session (pipeline.run.steps' table: a
     per-camera step once per camera; with no static trial, the once-per-session steps once)."""
     from pipeline.run.steps import role, steps_for
@@ -102,10 +180,14 @@ def planned_steps(session: Any, n_cameras: int) -> int:
     per_trial = [
         step
         for trial in session.trials
-        for step in steps_for(role(trial.kind, self_scaling))
+        for step in steps_for(role(trial.kind, self_scaling), config)
         if not (self_scaling and step.per_session)
     ]
-    once = {s.name for s in steps_for("self_scaling") if s.per_session} if self_scaling else set()
+    once = (
+        {s.name for s in steps_for("self_scaling", config) if s.per_session}
+        if self_scaling
+        else set()
+    )
     return sum(n_cameras if s.per_camera else 1 for s in per_trial) + len(once)
 
 

@@ -106,6 +106,11 @@ class ArtifactKind(enum.StrEnum):
     VIEWS_2D = "views_2d"
     UNCERTAINTY_JSON = "uncertainty_json"
     BODY_TRANSFORMS = "body_transforms"
+    GRF_MOT = "grf_mot"
+    GRF_XML = "grf_xml"
+    JOINT_MOMENTS_STO = "joint_moments_sto"
+    INVERSE_DYNAMICS_STO = "inverse_dynamics_sto"
+    DYNAMICS_JSON = "dynamics_json"
 
 
 class Sex(enum.StrEnum):

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from celery import Celery, chain, group
 from celery.canvas import Signature
@@ -55,6 +55,8 @@ class RunPlan:
     cameras: tuple[str, ...]
     #: a dynamic run whose session has no static trial: it scales on its own markers
     scales_itself: bool = False
+    #: its stored config (which steps it has: pipeline.run.steps.Step.enabled)
+    config: RunConfig = field(default_factory=RunConfig)
 
 
 @dataclass(frozen=True)
@@ -73,7 +75,8 @@ def plan_run(db: DbSession, run_id: int) -> RunPlan:
     trial = db.get_one(Trial, run.trial_id)
     capture = db.get_one(CaptureSession, trial.session_id)
     calibrated = [str(c["name"]) for c in (capture.calibration or {}).get("cameras", [])]
-    wanted = RunConfig.from_dict(run.settings).selection.cameras
+    config = RunConfig.from_dict(run.settings)
+    wanted = config.selection.cameras
     try:
         cameras = select_cameras(calibrated, wanted)
     except ConfigError:  # left as stored: the pose task fails the run saying why
@@ -82,7 +85,7 @@ def plan_run(db: DbSession, run_id: int) -> RunPlan:
         select(Trial.id).where(Trial.session_id == capture.id, Trial.kind == TrialKind.STATIC)
     )
     scales_itself = trial.kind == TrialKind.DYNAMIC and static is None
-    return RunPlan(run.id, capture.id, trial.kind, tuple(cameras), scales_itself)
+    return RunPlan(run.id, capture.id, trial.kind, tuple(cameras), scales_itself, config)
 
 
 def _task(app: Celery, name: str, *args: object) -> Signature:
@@ -92,7 +95,7 @@ def _task(app: Celery, name: str, *args: object) -> Signature:
 def run_chain(app: Celery, plan: RunPlan, finalize_id: str) -> Signature:
     """The run's steps (pipeline.run.steps, for its trial's role) then finalize."""
     parts: list[Signature] = []
-    for step in steps_for(role(plan.kind.value, plan.scales_itself)):
+    for step in steps_for(role(plan.kind.value, plan.scales_itself), plan.config):
         if not step.per_camera:
             parts.append(_task(app, task_name(step), plan.run_id))
             continue

@@ -18,6 +18,7 @@ from sqlalchemy.exc import NoResultFound
 from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import joinedload, selectinload
 
+from pipeline.config import RunConfig
 from pipeline.errors import FilteringError, PipelineError, SyncError
 from pipeline.io.atomic import write_json_atomic
 from pipeline.outputs import trial_dir
@@ -62,10 +63,12 @@ class Output:
     key: str
 
 
-def applicable_steps(kind: TrialKind, scaled_itself: bool = False) -> tuple[StepName, ...]:
-    """The steps a run of this kind does; a dynamic run with no static trial to take a model
-    from (``scaled_itself``) also scales."""
-    steps = steps_for(role(kind.value, scaled_itself))
+def applicable_steps(
+    kind: TrialKind, config: RunConfig, scaled_itself: bool = False
+) -> tuple[StepName, ...]:
+    """The steps a run of this kind does with its config; a dynamic run with no static trial
+    to take a model from (``scaled_itself``) also scales."""
+    steps = steps_for(role(kind.value, scaled_itself), config)
     return tuple(StepName(n) for s in steps for n in s.recorded)
 
 

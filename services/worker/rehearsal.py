@@ -23,12 +23,12 @@ from sqlalchemy.exc import SQLAlchemyError
 
 from pipeline.config import CameraSelection, RunConfig
 from pipeline.errors import PipelineError
-from pipeline.run.steps import role, steps_for
+from pipeline.run.steps import configured_steps, role, steps_for
 from pipeline.stage_configs import DEFAULT_ENHANCER
 from services.db import accounts, capture, runs, subjects
 from services.db.base import Base
 from services.db.engine import dispose_engines, get_engine, session_scope
-from services.db.enums import RunStatus, TrialKind, TrialStatus, UploadKind
+from services.db.enums import RunStatus, StepName, TrialKind, TrialStatus, UploadKind
 from services.db.errors import DataError
 from services.db.tables import Run
 from services.storage import LocalArtifactStore, StorageError, upload_key
@@ -136,7 +136,12 @@ def _seed(url: str, store: LocalArtifactStore) -> list[tuple[int, TrialKind]]:
                     sha256="0" * 64,
                 )
             run = runs.create_run(
-                db, trial, pipeline_version="rehearsal", model_versions={}, settings=settings
+                db,
+                trial,
+                pipeline_version="rehearsal",
+                model_versions={},
+                settings=settings,
+                steps=[StepName(n) for n in configured_steps(RunConfig.from_dict(settings))],
             )
             capture.set_trial_status(db, trial, TrialStatus.UPLOADED)
             capture.set_trial_status(db, trial, TrialStatus.QUEUED)
@@ -147,7 +152,7 @@ def _seed(url: str, store: LocalArtifactStore) -> list[tuple[int, TrialKind]]:
 def _chain(kind: TrialKind) -> list[tuple[TaskName, str | None]]:
     """A run's tasks in the order its canvas sends them (services.worker.orchestration)."""
     out: list[tuple[TaskName, str | None]] = []
-    for step in steps_for(role(kind.value, False)):
+    for step in steps_for(role(kind.value, False), RunConfig()):
         name = TaskName(task_name(step))
         out += [(name, c) for c in CAMERAS] if step.per_camera else [(name, None)]
     return out

@@ -319,7 +319,7 @@ def finalize_run(task: Task, run_id: int, *, where: Where | None = None) -> dict
             return _skipped(run_id, TaskName.FINALIZE, "the run is already done or failed")
         ctx = load_run_context(db, store, run_id)
         scaled_itself = records.own_model_key(db, run_id) is not None
-        needed = records.applicable_steps(ctx.kind, scaled_itself)
+        needed = records.applicable_steps(ctx.kind, ctx.config, scaled_itself)
         if not records.steps_done(db, run_id, needed):
             raise StepNotReady(f"run {run_id}: not every step is done yet")
         records.touch_worker(db, run_id, worker=_worker_id(task))

@@ -28,7 +28,7 @@ from services.db.subjects import create_subject
 from services.settings import get_settings
 
 MODEL_TABLES = set(Base.metadata.tables)
-HEAD = "0004"
+HEAD = "0005"
 
 
 def _tables(url: str) -> set[str]:

@@ -49,8 +49,11 @@ def _annotation(tp: Any, path: str, bounds: dict[str, float] | None = None) -> A
     if is_dataclass(tp):
         return overrides_model(tp, path)  # type: ignore[arg-type]
     if origin in (typing.Union, types.UnionType):
-        (inner,) = [a for a in args if a is not type(None)]
-        return _annotation(inner, path, bounds) | None
+        arms = [_annotation(a, path, bounds) for a in args if a is not type(None)]
+        union = arms[0]
+        for arm in arms[1:]:  # e.g. float | Literal["auto"]
+            union = union | arm
+        return union | None
     if origin is Literal:
         return tp
     if origin is tuple:

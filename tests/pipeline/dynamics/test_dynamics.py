@@ -11,7 +11,7 @@ import numpy as np
 import opensim as osim
 import pytest
 
-from pipeline.dynamics.config import DynamicsConfig
+from pipeline.config import RunConfig
 from pipeline.dynamics.contact import (
     REFERENCE_FOOT_SCALE,
     REFERENCE_SITES,
@@ -21,9 +21,10 @@ from pipeline.dynamics.contact import (
 from pipeline.dynamics.estimate import DynamicsOutputs, estimate_dynamics
 from pipeline.dynamics.outputs import read_table
 from pipeline.dynamics.tracking import TIME_GRID_S, TrackingResult, build_model, track
-from pipeline.errors import DynamicsError, PipelineError
+from pipeline.errors import ConfigError, DynamicsError, PipelineError
 from pipeline.io.mot import read_mot
 from pipeline.opensim.setup import opensim_log
+from pipeline.stage_configs import DynamicsConfig
 
 DATA = Path(__file__).resolve().parents[2] / "data/opensim-gait10dof18musc"
 MODEL, IK = DATA / "subject01.osim", DATA / "subject01_walk_IK.mot"
@@ -52,7 +53,7 @@ def test_each_foot_gets_six_spheres_on_calcn_and_toes_sized_from_the_scaled_foot
     tmp_path: Path,
 ) -> None:
     with opensim_log(tmp_path / "build.log"):  # not ./opensim.log beside the model
-        model, contact = build_model(MODEL, REDUCED)
+        model, contact, _ = build_model(MODEL, REDUCED)
     state = model.initSystem()
     geometry = model.getContactGeometrySet()
     scale = 1.02708  # subject01.osim's foot geometry scale
@@ -87,12 +88,17 @@ def test_each_foot_gets_six_spheres_on_calcn_and_toes_sized_from_the_scaled_foot
 
 
 def test_config_refuses_a_bad_mode_a_reversed_window_and_the_unbuilt_muscle_mode() -> None:
-    with pytest.raises(DynamicsError, match="mode"):
-        DynamicsConfig(mode="ragdoll")  # type: ignore[arg-type]
-    with pytest.raises(DynamicsError, match="before it starts"):
-        DynamicsConfig(mode="torque", window_start_s=1.0, window_end_s=0.5)
+    def refused(section: dict, match: str) -> None:
+        with pytest.raises(ConfigError, match=match):
+            RunConfig.from_dict({"dynamics": section})
+
+    refused({"mode": "ragdoll"}, "dynamics.mode: must be one of")
+    refused({"mode": "torque", "window_start_s": 1.0, "window_end_s": 0.5}, "before it starts")
+    refused({"mode": "muscle"}, "'muscle' is not built yet; use 'torque'")
+    refused({"window_end_s": "later"}, "dynamics.window_end_s: must be a number or 'auto'")
+    refused({"mesh_intervals": 1}, "dynamics.mesh_intervals: must be >= 2")
     with pytest.raises(DynamicsError, match="muscle"):
-        build_model(MODEL, DynamicsConfig(mode="muscle"))
+        DynamicsConfig(mode="muscle")
 
 
 def test_a_window_outside_the_kinematics_is_refused_before_solving(tmp_path: Path) -> None:
@@ -170,5 +176,5 @@ def test_an_unconverged_solve_raises_a_dynamics_error_naming_the_status(tmp_path
     with pytest.raises(DynamicsError, match="Maximum_Iterations_Exceeded") as caught:
         track(MODEL, read_mot(IK), capped, tmp_path, "walk")
     assert isinstance(caught.value, PipelineError) and "1 iterations" in str(caught.value)
-    assert not (tmp_path / "walk_dynamics_solution.sto").exists()
+    assert not (tmp_path / "walk_solution.sto").exists()
     assert not list(tmp_path.glob("delete_this_to_stop_optimization*"))

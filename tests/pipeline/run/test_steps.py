@@ -19,12 +19,20 @@ from pipeline.run.steps import STEPS, Step, StepInputs, recorded_steps, role, st
 
 
 def test_the_roles_steps_are_the_documented_order() -> None:
-    names = {r: [s.name for s in steps_for(r)] for r in steps.ROLES}
+    names = {r: [s.name for s in steps_for(r, RunConfig())] for r in steps.ROLES}
     common = ["pose", "triangulation", "enhancement"]
     assert names == {
         "static": [*common, "scaling"],
         "dynamic": [*common, "ik", "uncertainty"],
         "self_scaling": [*common, "scaling", "ik", "uncertainty"],
+    }
+    # Dynamics is in a run's plan only when its config turns it on, and only after IK.
+    on = RunConfig.from_dict({"dynamics": {"mode": "torque"}})
+    with_dynamics = {r: [s.name for s in steps_for(r, on)] for r in steps.ROLES}
+    assert with_dynamics == {
+        "static": names["static"],
+        "dynamic": [*names["dynamic"], "dynamics"],
+        "self_scaling": [*names["self_scaling"], "dynamics"],
     }
     assert role("static") == "static" and role("static", True) == "static"
     assert role("dynamic") == "dynamic" and role("dynamic", True) == "self_scaling"
@@ -37,6 +45,7 @@ def test_the_roles_steps_are_the_documented_order() -> None:
         "scaling",
         "ik",
         "uncertainty",
+        "dynamics",
     )
     assert recorded_steps() == expected
 

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 from services.db import capture, runs
 from services.db.engine import session_scope
-from services.db.enums import StepName, StepStatus, TrialStatus
+from services.db.enums import StepStatus, TrialStatus
 from services.db.tables import Run, Trial
 from services.queue_contract import RecordingDispatcher
 from tests.services.api.factory import API, Account, Api
@@ -21,8 +21,8 @@ def _finish(database_url: str, run_id: int) -> None:
         trial = db.get_one(Trial, run.trial_id)
         capture.set_trial_status(db, trial, TrialStatus.PROCESSING)
         runs.start_run(db, run, worker="w")
-        for name in StepName:
-            runs.update_step(db, run_id=run_id, name=name, status=StepStatus.DONE)
+        for step in run.steps:
+            runs.update_step(db, run_id=run_id, name=step.name, status=StepStatus.DONE)
         runs.finish_run(db, run)
         capture.set_trial_status(db, trial, TrialStatus.DONE)
 

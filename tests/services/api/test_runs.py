@@ -49,7 +49,8 @@ def test_process_creates_a_run_and_enqueues_it(
     assert run["settings_hash"] == settings_hash(expected.to_dict())
     assert run["model_versions"]["enhancer"] == {"name": "auto", "version": None}
 
-    assert [s["name"] for s in run["steps"]] == [s.value for s in StepName]
+    # Every step but those its config turns off (dynamics, off by default).
+    assert [s["name"] for s in run["steps"]] == [s.value for s in StepName if s != "dynamics"]
     assert all(s["status"] == "pending" for s in run["steps"])
     trial = api.ok(api.client.get(f"{API}/trials/{trial_id}", headers=alice.headers))
     assert (trial["status"], trial["current_run_id"]) == ("queued", run["id"])
@@ -261,6 +262,32 @@ def test_settings_out_of_bounds_or_contradicting_are_refused_at_submission(
     assert (bounds["exclusiveMinimum"], bounds["maximum"]) == (0, 60)
     minimum = _schema(spec, spec["components"]["schemas"]["RunOverrides"]["properties"]["scaling"])
     assert "below max_factor" in minimum["properties"]["min_factor"]["description"]
+
+
+def test_dynamics_settings_are_checked_at_submission_and_stored_whole(
+    api: Api, alice: Account, dispatcher: RecordingDispatcher
+) -> None:
+    """The dynamics section: off by default, a number or 'auto' for a window bound, and the
+    muscle mode (not built) refused with what to use instead, before any run is queued."""
+    session = api.session(alice)
+    trial_id = api.uploaded_trial(alice, session["id"])
+    muscle = _process(api, alice, trial_id, {"dynamics": {"mode": "muscle"}})
+    assert muscle.status_code == 422, muscle.text
+    assert "'muscle' is not built yet; use 'torque'" in muscle.json()["detail"]["message"]
+    for bad in ({"window_start_s": "soon"}, {"window_end_s": -1}, {"mesh_intervals": 1}):
+        refused = _process(api, alice, trial_id, {"dynamics": bad})
+        assert refused.status_code == 422, (bad, refused.text)
+    reversed_window = {"mode": "torque", "window_start_s": 2.0, "window_end_s": 1.0}
+    refused = _process(api, alice, trial_id, {"dynamics": reversed_window})
+    assert refused.status_code == 422 and "swap them" in refused.json()["detail"]["message"]
+    assert dispatcher.run_ids == []
+    window = {"mode": "torque", "window_start_s": 0.5, "window_end_s": "auto"}
+    accepted = _process(api, alice, trial_id, {"dynamics": window})
+    assert accepted.status_code == 202, accepted.text
+    run = api.ok(api.client.get(f"{API}/runs/{dispatcher.run_ids[0]}", headers=alice.headers))
+    stored = run["settings"]["dynamics"]
+    assert stored["mode"] == "torque" and stored["window_start_s"] == 0.5
+    assert stored["window_end_s"] == "auto" and stored["mesh_intervals"] == 50
 
 
 def test_auto_names_the_layouts_enhancer_when_the_run_is_queued(

@@ -7,6 +7,7 @@ import pytest
 from rich.console import Console
 from typer.testing import CliRunner
 
+from pipeline.config import RunConfig
 from pipeline.enhancement.choice import default_enhancer
 from pipeline.report import ReportError, TrialReport, read_report
 from pipeline.stage_configs import DEFAULT_ENHANCER
@@ -178,7 +179,7 @@ def test_the_progress_total_is_the_tables_steps(session_dir: Path) -> None:
     session = load_session(session_dir)
     # static: 2 poses, triangulation, enhancement, scaling; each dynamic trial: 2 poses,
     # triangulation, enhancement, IK, uncertainty.
-    assert planned_steps(session, 2) == 5 + 2 * 6
+    assert planned_steps(session, 2, RunConfig()) == 5 + 2 * 6
 
 
 @pytest.mark.parametrize(
@@ -193,3 +194,42 @@ def test_the_progress_total_is_the_tables_steps(session_dir: Path) -> None:
 def test_sync_cell(offsets: dict[str, int], method: str, cell: str) -> None:
     assert sync_cell(_report("dynamic", offsets, method).steps.triangulation) == cell
     assert sync_cell(None) == ""
+
+
+def test_a_config_file_turns_dynamics_on_and_the_options_given_override_it(
+    tmp_path: Path,
+) -> None:
+    """`--config` sets every setting (here dynamics on a standing trial); an option given on
+    the command line wins over the file; a file that is not a JSON object is refused."""
+    root = tmp_path / "s"
+    write_session(
+        root, SessionConfig(motions=("static",), seed=21, duration_s=2.0, resolution=(960, 540))
+    )
+    doc = json.loads((root / "session.json").read_text())
+    stand = {**doc["trials"][0], "name": "stand", "kind": "dynamic"}
+    doc["trials"].append(stand)  # the same standing videos, as a dynamic trial
+    (root / "session.json").write_text(json.dumps(doc))
+    config = tmp_path / "run.json"
+    dynamics = {"mode": "torque", "window_start_s": 0.5, "window_end_s": 0.8, "mesh_intervals": 10}
+    config.write_text(
+        json.dumps(
+            {"filter": {"cutoff_hz": 6.0}, "uncertainty": {"mode": "off"}, "dynamics": dynamics}
+        )
+    )
+    out = tmp_path / "out"
+    args = ["process", str(root), "-o", str(out), "--pose", "stub", "--config", str(config)]
+    result = CliRunner().invoke(app, [*args, "--cutoff-hz", "8"])
+    assert result.exit_code == 0, result.output
+    report = read_report(out / "stand" / "report.json")
+    assert report.config["filter"]["cutoff_hz"] == 8.0  # the option given
+    assert report.config["pose"] == {"model": "stub"}
+    assert report.config["dynamics"]["window_end_s"] == 0.8  # the file's
+    assert report.steps.dynamics is not None and report.steps.dynamics.status == "Solve_Succeeded"
+    assert "stand dynamics: Solve_Succeeded" in " ".join(result.output.split())
+    assert (out / "stand" / "dynamics_grf.mot").is_file()
+    assert read_report(out / "static" / "report.json").steps.dynamics is None
+
+    config.write_text("[1, 2]")
+    refused = CliRunner().invoke(app, args)
+    assert refused.exit_code != 0
+    assert "--config" in refused.output and "JSON object" in refused.output

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pipeline.camera import Camera, cameras_to_dict
 from pipeline.config import CameraSelection, RunConfig
+from pipeline.run.steps import configured_steps
 from pipeline.stage_configs import AUTO_ENHANCER
 from pipeline.synthetic.trials import SyntheticTrial, synthesize_trial
 from pipeline.synthetic.views import fixed_pair, write_keypoint_upload
@@ -63,10 +64,12 @@ def make_session(
     *,
     queue: tuple[str, ...] | None = None,
     known_height: bool = True,
+    settings: dict | None = None,
 ) -> SessionIds:
     """A user, subject, calibrated session, its trials with keypoint uploads, and a queued run
     for each trial named in `queue` (default: all), as the API would leave them. Without
-    `known_height` the subject has no height (the pipeline estimates it)."""
+    `known_height` the subject has no height (the pipeline estimates it); `settings`: the
+    runs' (default SETTINGS)."""
     cams = cameras()
     subject_info = trial("static").subject
     queue = tuple(trials) if queue is None else queue
@@ -102,18 +105,19 @@ def make_session(
             capture.set_trial_status(db, row, TrialStatus.UPLOADED)
             run_id = 0
             if name in queue:
-                run_id = queue_run(db, row).id
+                run_id = queue_run(db, row, settings or SETTINGS).id
             ids[name] = TrialIds(row.id, run_id)
         return SessionIds(user.id, sess.id, ids)
 
 
-def queue_run(db, trial: Trial):
+def queue_run(db, trial: Trial, settings: dict | None = None):
     run = runs.create_run(
         db,
         trial,
         pipeline_version="test",
         model_versions={"enhancer": {"name": AUTO_ENHANCER, "version": None}},
-        settings=SETTINGS,
+        settings=settings or SETTINGS,
+        steps=[StepName(n) for n in configured_steps(RunConfig.from_dict(settings or SETTINGS))],
     )
     capture.set_trial_status(db, trial, TrialStatus.QUEUED)
     return run

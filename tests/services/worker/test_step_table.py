@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from pipeline.config import RunConfig
 from pipeline.run import steps
 from pipeline.run.steps import STEPS, Step
 from services.db.enums import ArtifactKind, StepName, TrialKind
@@ -52,6 +53,7 @@ def test_task_names_queues_limits_and_moved_steps_are_the_tables() -> None:
         "scaling": (600, 660),
         "ik": (1800, 1860),
         "uncertainty": (1800, 1860),
+        "dynamics": (600, 720),
         "finalize": (60, 120),
     }
     assert STEPS_OF[TaskName.TRIANGULATION] == (
@@ -64,6 +66,7 @@ def test_task_names_queues_limits_and_moved_steps_are_the_tables() -> None:
         TaskName.SCALING: (StepName.ENHANCEMENT,),
         TaskName.IK: (StepName.ENHANCEMENT,),
         TaskName.UNCERTAINTY: (StepName.IK,),
+        TaskName.DYNAMICS: (StepName.IK,),
     }
 
 
@@ -87,10 +90,10 @@ def test_applicable_steps_are_the_tables() -> None:
         StepName.FILTERING,
         StepName.ENHANCEMENT,
     )
-    assert records.applicable_steps(TrialKind.STATIC) == (*common, StepName.SCALING)
+    assert records.applicable_steps(TrialKind.STATIC, RunConfig()) == (*common, StepName.SCALING)
     after_ik = (StepName.IK, StepName.UNCERTAINTY)
-    assert records.applicable_steps(TrialKind.DYNAMIC) == (*common, *after_ik)
-    scaled = records.applicable_steps(TrialKind.DYNAMIC, scaled_itself=True)
+    assert records.applicable_steps(TrialKind.DYNAMIC, RunConfig()) == (*common, *after_ik)
+    scaled = records.applicable_steps(TrialKind.DYNAMIC, RunConfig(), scaled_itself=True)
     assert scaled == (*common, StepName.SCALING, *after_ik)
 
 
@@ -135,3 +138,21 @@ def test_the_sender_loads_neither_opensim_nor_onnxruntime() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"
+
+
+def test_a_run_sends_the_dynamics_task_only_when_its_config_turns_it_on(tmp_path: Path) -> None:
+    """dynamics.mode off (the default, and every run stored before the step) sends the chain
+    as it was, and finalize waits for no dynamics step; torque adds the task after IK's."""
+    app = create_celery(
+        Settings(data_dir=tmp_path, environment="test", secret_key="test-signing-key-s24-abcdef")
+    )
+    on = RunConfig.from_dict({"dynamics": {"mode": "torque"}})
+    off = _names(run_chain(app, RunPlan(7, 1, TrialKind.DYNAMIC, ("cam0",)), "f"))
+    with_dynamics = _names(
+        run_chain(app, RunPlan(7, 1, TrialKind.DYNAMIC, ("cam0",), False, on), "f")
+    )
+    assert "markerflow.dynamics" not in off
+    assert with_dynamics == [*off[:-1], "markerflow.dynamics", "markerflow.finalize"]
+    assert StepName.DYNAMICS not in records.applicable_steps(TrialKind.DYNAMIC, RunConfig())
+    assert records.applicable_steps(TrialKind.DYNAMIC, on)[-1] == StepName.DYNAMICS
+    assert StepName.DYNAMICS not in records.applicable_steps(TrialKind.STATIC, on)

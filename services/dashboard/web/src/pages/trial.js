@@ -1,6 +1,6 @@
 // The trial page: 3D playback of one run's OpenSim skeleton, keypoints and markers, the
 // camera videos with their 2D keypoints overlaid, its joint angles with a cursor synced to
-// the playback (one clock for all three), its quality report, the trial's runs (compare two,
+// the playback (one clock for all), its dynamics and quality report, the trial's runs (compare two,
 // their skeletons overlaid; retry a failed one, process again) and downloads. Everything is
 // read from the public API.
 
@@ -10,6 +10,7 @@ import { RUN_BUSY, TRIAL_BUSY, currentStep } from '../status.js';
 import { anglesPanel } from '../trial/angles.js';
 import { parseBodyTransforms } from '../trial/body-transforms.js';
 import { downloadsPanel } from '../trial/downloads.js';
+import { dynamicsCard } from '../trial/dynamics.js';
 import { parseStorage, parseTrc } from '../trial/opensim-files.js';
 import { createPlayback } from '../trial/playback.js';
 import { qualityPanel } from '../trial/quality.js';
@@ -29,6 +30,7 @@ const PARSERS = {
   report_json: (text) => JSON.parse(text),
   uncertainty_json: (text) => JSON.parse(text),
   body_transforms: parseBodyTransforms,
+  dynamics_json: (text) => JSON.parse(text),
 };
 
 /** A run's artifacts by kind, with a signature that changes when one is added. */
@@ -117,6 +119,7 @@ export async function trialPage(ctx) {
   const anglesBox = h('div', { id: 'angles' });
   const trustBox = h('div', { id: 'trust-card' });
   const qualityBox = h('div', { id: 'quality' });
+  const dynamics = dynamicsCard({ trialKind: trial.kind, onSeek: (t) => playback?.seekTime(t) });
 
   const header = () =>
     card(
@@ -165,6 +168,7 @@ export async function trialPage(ctx) {
     ),
     videosBox,
     anglesBox,
+    dynamics.el,
     qualityBox,
   );
 
@@ -248,6 +252,8 @@ export async function trialPage(ctx) {
     replace(trustBox, trial.kind === 'static' ? null : card('How far to trust this run', trustPanel(files.uncertainty_json)));
     const quality = qualityPanel(files.report_json, files.ik_errors, { onSeek: seek });
     cursorTargets.push({ kind: 'quality', setCursor: quality.setCursor });
+    dynamics.show(selectedRun(), files.dynamics_json);
+    cursorTargets.push({ kind: 'dynamics', setCursor: dynamics.setCursor });
     replace(qualityBox, quality.el);
     playback?.subscribe((t) => {
       for (const target of cursorTargets) target.setCursor(t);
@@ -384,6 +390,7 @@ export async function trialPage(ctx) {
       drawVideosAlone();
       replace(anglesBox);
       replace(qualityBox);
+      dynamics.show(null);
       replace(
         downloadsBox,
         downloadsPanel({ artifacts: new Map(), scaledModel: null, sessionId: session.id, runId: null }),
@@ -391,6 +398,8 @@ export async function trialPage(ctx) {
       return;
     }
     const listed = await listArtifacts(run.id);
+    // A step's status can change with no new file (dynamics failing): the card follows it.
+    if (ctx.alive && shown?.signature === listed.signature) dynamics.show(run, shown.files.dynamics_json);
     if (!ctx.alive || shown?.signature === listed.signature) return;
     const loaded = await loadFiles(listed);
     if (!ctx.alive) return;

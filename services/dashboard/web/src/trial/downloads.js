@@ -1,4 +1,5 @@
-// Downloads of a run's files (TRC, C3D, MOT, scaled OSIM, report, IK errors) and the session zip.
+// Downloads of a run's files (TRC, C3D, MOT, scaled OSIM, report, IK errors, and the dynamics
+// step's GRF, joint moments and inverse dynamics) and the session zip.
 
 import { download } from '../api.js';
 import { card, h, replace } from '../dom.js';
@@ -11,6 +12,10 @@ const LABELS = [
   ['scaled_osim', 'Scaled model (OSIM)'],
   ['report_json', 'Report (JSON)'],
   ['ik_errors', 'IK marker errors (STO)'],
+  ['grf_mot', 'GRF (MOT)'],
+  ['grf_xml', 'GRF external loads (XML)'],
+  ['joint_moments_sto', 'Joint moments (STO)'],
+  ['inverse_dynamics_sto', 'Inverse dynamics (STO)'],
 ];
 
 /**
