@@ -8,6 +8,10 @@ Input, in this order of preference:
   the trial scaling is fitted on (over all its frames, as Pose2Sim scales);
 * else a synthetic session (a static and a walking trial seen by two virtual cameras).
 
+With ``multi_person``, the demo's keypoints get a second person in some frames of some
+cameras (:func:`add_bystander`): the path `process` takes on such input (subject selection
+across cameras before and after sync) is then the one timed.
+
 Measured in one run, interleaved ``repeats`` times (medians reported): per step on the dynamic
 trial (keypoint loading, triangulation with sync and filtering, enhancement, scaling, IK on 1
 core and on ``ik_workers`` cores), ``post_pose_over_ik`` (triangulation + enhancement + IK on
@@ -77,6 +81,8 @@ class SpeedBenchConfig:
     pose2sim_python: Path | None = None
     workdir: Path | None = None
     height_m: float = 1.72  # the Pose2Sim demo's subject (its Config.toml leaves it 'auto')
+    #: Demo input only: add a second person to some cameras' keypoints (add_bystander).
+    multi_person: bool = False
     mass_kg: float = 70.0
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -103,6 +109,56 @@ def demo_session(
     }
     out.mkdir(parents=True, exist_ok=True)
     (out / "session.json").write_text(json.dumps(doc, indent=2))
+    return out
+
+
+#: add_bystander's second person: per camera index, where its keypoints come from (the
+#: camera itself or another camera) and whether it comes first in the frame's list.
+_BYSTANDERS = {1: (1, True), 2: (0, False), 3: (3, False)}
+#: How far sideways the bystander stands, in subject heights (about 1.5 m at 1.72 m).
+_SIDEWAYS_HEIGHTS = 0.87
+
+
+def add_bystander(keypoints_dir: Path, calibration: Path, out: Path) -> Path:
+    """The demo's ``camNN.npz`` with a second person in the middle 60% of the frames of
+    cameras 2-4, in ``(T, 2, K, 3)`` NPZs under ``out``: a bystander the subject must be told
+    from. Cameras 2 and 4 see their own track shifted about 1.5 m sideways in the image
+    (listed first in camera 2); camera 3 sees camera 1's track, shifted the same way. The
+    shift goes toward the side with more room; what falls outside the image is not seen."""
+    import numpy as np
+
+    from pipeline.camera import load_cameras
+
+    widths = {cam.name: cam.image_size[0] for cam in load_cameras(calibration)}
+    cams = sorted(keypoints_dir.glob("cam[0-9][0-9].npz"))
+    tracks, layouts, fps = [], [], []
+    for path in cams:
+        with np.load(path, allow_pickle=False) as data:
+            tracks.append(np.asarray(data["keypoints"], dtype=float))
+            layouts.append(str(data["layout"]))
+            fps.append(data["fps"] if "fps" in data.files else None)
+    out.mkdir(parents=True, exist_ok=True)
+    for c, (path, kp) in enumerate(zip(cams, tracks, strict=True)):
+        people = np.full((kp.shape[0], 2, *kp.shape[1:]), np.nan)
+        people[:, 0] = kp
+        if c in _BYSTANDERS:
+            source, first = _BYSTANDERS[c]
+            n = min(len(kp), len(tracks[source]))
+            frames = np.arange(n // 5, n - n // 5)
+            ghost = tracks[source][frames].copy()
+            seen = ghost[..., 2] > 0
+            xs, ys = np.where(seen, ghost[..., 0], np.nan), np.where(seen, ghost[..., 1], np.nan)
+            height_px = np.nanmedian(np.nanmax(ys, axis=1) - np.nanmin(ys, axis=1))
+            width = widths[path.stem]
+            side = -1.0 if np.nanmedian(xs) > width / 2 else 1.0
+            ghost[..., 0] += side * _SIDEWAYS_HEIGHTS * height_px
+            outside = (ghost[..., 0] < 0) | (ghost[..., 0] >= width)
+            ghost[outside] = (np.nan, np.nan, 0.0)
+            people[frames, 1] = ghost
+            if first:
+                people[frames] = people[frames, ::-1]
+        extra = {} if fps[c] is None else {"fps": fps[c]}
+        np.savez(out / path.name, keypoints=people, layout=np.str_(layouts[c]), **extra)
     return out
 
 
@@ -242,8 +298,12 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
             kind, root = "session", config.session_dir
         elif config.demo_keypoints is not None and config.calibration is not None:
             kind = "pose2sim-demo"
+            keypoints = config.demo_keypoints
+            if config.multi_person:
+                kind = "pose2sim-demo-two-people"
+                keypoints = add_bystander(keypoints, config.calibration, tmp / "two-people")
             root = demo_session(
-                config.demo_keypoints,
+                keypoints,
                 config.calibration,
                 tmp / "session",
                 config.height_m,

@@ -60,6 +60,13 @@ def speed(
         int, typer.Option(min=1, help="IK on 1 and N cores side by side, per repeat.")
     ] = 3,
     workdir: Annotated[Path | None, typer.Option(help="Keep the session and outputs.")] = None,
+    multi_person: Annotated[
+        bool,
+        typer.Option(
+            help="Add a bystander, 1.5 m to the side, to three cameras' keypoints in the middle "
+            "60% of the frames (the sample's keypoints only)."
+        ),
+    ] = False,
 ) -> None:
     """Per step on the dynamic trial, post_pose_over_ik, ik_speedup_2_vs_1_cores, the CLI's
     start-up per command (`--help`, `process --help`, `process` until its work starts) and,
@@ -81,6 +88,7 @@ def speed(
         ik_pairs=ik_pairs,
         pose2sim_python=pose2sim_python,
         workdir=workdir,
+        multi_person=multi_person,
     )
     with console.status("bench speed") as status:
         result = run(config, progress=lambda msg: status.update(msg))

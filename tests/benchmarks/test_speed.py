@@ -120,3 +120,41 @@ def test_bench_speed_runs_ik_side_by_side_on_a_synthetic_session(tmp_path: Path)
     assert budget - 10 <= solved <= budget, (solved, own)
     assert s["uncertainty"] > 0 and result["uncertainty_over_ik"] > 0
     assert "side-by-side pairs" in summary(result) and "uncertainty step" in summary(result)
+
+
+def test_add_bystander_puts_a_second_person_beside_the_subject(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from benchmarks.speed import add_bystander
+    from pipeline.camera import save_cameras
+    from pipeline.synthetic.rig import virtual_rig
+    from pipeline.synthetic.trials import synthesize_trial
+    from pipeline.synthetic.views import write_keypoint_upload
+
+    cams = [replace(c, name=f"cam{i + 1:02d}") for i, c in enumerate(virtual_rig(5, 4).cameras)]
+    save_cameras(tmp_path / "calib.json", cams)
+    trial = synthesize_trial("walk", 5, rate_hz=60.0, duration_s=1.0)
+    for cam in cams:
+        write_keypoint_upload(trial.keypoints_clean, cam, tmp_path / f"{cam.name}.npz", "s")
+    out = add_bystander(tmp_path, tmp_path / "calib.json", tmp_path / "two")
+    for c, cam in enumerate(cams):
+        own = np.load(tmp_path / f"{cam.name}.npz")["keypoints"]
+        both = np.load(out / f"{cam.name}.npz")["keypoints"]
+        T = len(own)
+        assert both.shape == (T, 2, *own.shape[1:])
+        two = (both[:, :, :, 2] > 0).any(axis=2).all(axis=1)  # frames with two people seen
+        if c == 0:
+            assert not two.any()
+            np.testing.assert_array_equal(both[:, 0], own)
+            continue
+        assert two.sum() == T - 2 * (T // 5) and two[T // 2] and not two[0]
+        mid = T // 2
+        subject, ghost = (both[mid, 1], both[mid, 0]) if c == 1 else (both[mid, 0], both[mid, 1])
+        np.testing.assert_array_equal(subject, own[mid])
+        seen = ghost[:, 2] > 0
+        assert seen.sum() > 0.5 * len(seen)
+        assert np.all((ghost[seen, 0] >= 0) & (ghost[seen, 0] < cam.image_size[0]))
+        origin = np.load(tmp_path / f"{cams[0 if c == 2 else c].name}.npz")["keypoints"][mid]
+        np.testing.assert_allclose(ghost[seen, 1], origin[seen, 1])  # only moved sideways
+        shift = ghost[seen, 0] - origin[seen, 0]
+        assert np.ptp(shift) < 1e-6 and abs(shift[0]) > 0.5 * np.ptp(origin[seen, 1])
