@@ -2,7 +2,7 @@
 
 Every row comes from :class:`pipeline.config.RunConfig`: the key paths and types from
 :func:`pipeline.config.field_specs`, the defaults from the dataclasses, the bounds and
-descriptions from :data:`pipeline.config.LIMITS`, and the ``#:`` comments and docstrings
+descriptions from :data:`pipeline.config_limits.LIMITS`, and the ``#:`` comments and docstrings
 from the config classes' source. Nothing is written by hand, so the page cannot drift;
 ``tests/pipeline/test_config_doc.py`` fails when the committed page differs.
 
@@ -35,7 +35,7 @@ REGENERATE = "python -m pipeline.config_doc"
 INTRO = f"""\
 # Run configuration
 
-<!-- Generated from pipeline/config.py and pipeline/stage_configs.py by `{REGENERATE}`;
+<!-- Generated from pipeline/config.py, config_limits.py and stage_configs.py by `{REGENERATE}`;
 do not edit by hand: tests/pipeline/test_config_doc.py fails when this page is stale. -->
 
 A run is one frozen, nested `pipeline.config.RunConfig`. This page lists every field it

@@ -375,7 +375,7 @@ class DynamicsConfig:
     welded_joints: tuple[str, ...] = WELDED_JOINTS
 
     def __post_init__(self) -> None:
-        # Bounds of single fields are pipeline.config.LIMITS'; these span fields or modes.
+        # Bounds of single fields are pipeline.config_limits.LIMITS'; these span fields or modes.
         if self.mode == "muscle":
             raise DynamicsError("mode 'muscle' is not built yet; use 'torque'")
         start, end = self.window_start_s, self.window_end_s

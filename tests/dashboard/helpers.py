@@ -137,6 +137,37 @@ def upload_session_via_api(stack: Stack, synthetic: SyntheticSession) -> dict[st
     return ids
 
 
+def process_keypoint_session(
+    stack: Stack, root: Path, settings: dict[str, Any], names: dict[str, str] | None = None
+) -> dict[str, tuple[int, int]]:
+    """A keypoint session folder (pipeline.synthetic.faults) through the API, uploaded and
+    processed with ``settings``; {trial name: (trial id, run id)}. ``names`` renames trials by
+    kind (the fault writer names every trial after its motion)."""
+    doc = json.loads((root / "session.json").read_text())
+    subject = doc["subject"]
+    with stack.api() as api:
+        body = {"name": "S03", "height_m": subject["height_m"], "mass_kg": subject["mass_kg"]}
+        subject_id = api.post("/subjects", json=body).json()["id"]
+        calibration = json.loads((root / doc["calibration"]).read_text())
+        session_id = api.post(
+            "/sessions", json={"subject_id": subject_id, "calibration": calibration}
+        ).json()["id"]
+        trials = {}
+        for trial in doc["trials"]:
+            name = (names or {}).get(trial["kind"], trial["name"])
+            body = {"session_id": session_id, "name": name, "kind": trial["kind"]}
+            trials[name] = api.post("/trials", json=body).json()["id"]
+            for camera, rel in trial["keypoints"].items():
+                with (root / rel).open("rb") as fh:
+                    url = f"/trials/{trials[name]}/uploads/{camera}"
+                    response = api.put(url, files={"file": (f"{camera}.npz", fh)})
+                    assert response.status_code == 201, response.text
+        runs = api.post(f"/sessions/{session_id}/process", json=settings)
+        assert runs.status_code == 202, runs.text
+        by_trial = {r["trial_id"]: r["id"] for r in runs.json()["data"]}
+    return {name: (trial_id, by_trial[trial_id]) for name, trial_id in trials.items()}
+
+
 def scrub_to(page: Any, frame: int) -> None:
     """Move the trial page's scrub bar to ``frame``, as a user's drag does."""
     page.evaluate(

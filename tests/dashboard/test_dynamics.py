@@ -17,7 +17,13 @@ import pytest
 
 from pipeline.synthetic.faults import Faults, write_fault_session
 from tests.dashboard.conftest import Stack
-from tests.dashboard.helpers import UI_TIMEOUT_MS, script_errors, sign_in, wait_run_status
+from tests.dashboard.helpers import (
+    UI_TIMEOUT_MS,
+    process_keypoint_session,
+    script_errors,
+    sign_in,
+    wait_run_status,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -34,33 +40,6 @@ SETTINGS: dict[str, Any] = {
 }
 #: The dynamic trial's name (the writer names both trials after the "static" motion).
 STAND = "stand"
-
-
-def _upload_and_process(stack: Stack, root: Path) -> dict[str, tuple[int, int]]:
-    """The session through the API, processed; {trial name: (trial id, run id)}."""
-    doc = json.loads((root / "session.json").read_text())
-    subject = doc["subject"]
-    with stack.api() as api:
-        body = {"name": "S04", "height_m": subject["height_m"], "mass_kg": subject["mass_kg"]}
-        subject_id = api.post("/subjects", json=body).json()["id"]
-        calibration = json.loads((root / doc["calibration"]).read_text())
-        session_id = api.post(
-            "/sessions", json={"subject_id": subject_id, "calibration": calibration}
-        ).json()["id"]
-        trials = {}
-        for trial in doc["trials"]:
-            name = "static" if trial["kind"] == "static" else STAND
-            body = {"session_id": session_id, "name": name, "kind": trial["kind"]}
-            trials[name] = api.post("/trials", json=body).json()["id"]
-            for camera, rel in trial["keypoints"].items():
-                with (root / rel).open("rb") as fh:
-                    url = f"/trials/{trials[name]}/uploads/{camera}"
-                    response = api.put(url, files={"file": (f"{camera}.npz", fh)})
-                    assert response.status_code == 201, response.text
-        runs = api.post(f"/sessions/{session_id}/process", json=SETTINGS)
-        assert runs.status_code == 202, runs.text
-        by_trial = {r["trial_id"]: r["id"] for r in runs.json()["data"]}
-    return {name: (trial_id, by_trial[trial_id]) for name, trial_id in trials.items()}
 
 
 @dataclass(frozen=True)
@@ -83,7 +62,7 @@ def processed(stack: Stack, tmp_path_factory: pytest.TempPathFactory) -> Iterato
         motions=("static",),
         static_frames=120,
     )
-    ids = _upload_and_process(stack, root)
+    ids = process_keypoint_session(stack, root, SETTINGS, names={"dynamic": STAND})
     for _, run_id in ids.values():
         run = wait_run_status(stack, run_id, {"done", "failed"})
         assert run["status"] == "done", run

@@ -4,7 +4,6 @@ and shades every joint angle with its stated 1-sigma."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -13,35 +12,15 @@ import pytest
 from pipeline.synthetic.faults import Faults, write_fault_session
 from pipeline.synthetic.seeds import UNCERTAINTY_BENCH_SEED
 from tests.dashboard.conftest import Stack
-from tests.dashboard.helpers import UI_TIMEOUT_MS, script_errors, sign_in, wait_run_status
+from tests.dashboard.helpers import (
+    UI_TIMEOUT_MS,
+    process_keypoint_session,
+    script_errors,
+    sign_in,
+    wait_run_status,
+)
 
 pytestmark = pytest.mark.browser
-
-
-def _upload_and_process(stack: Stack, root: Path) -> tuple[int, int]:
-    """The fault session through the API, processed; (the walk trial's id, its run's id)."""
-    doc = json.loads((root / "session.json").read_text())
-    subject = doc["subject"]
-    with stack.api() as api:
-        body = {"name": "S03", "height_m": subject["height_m"], "mass_kg": subject["mass_kg"]}
-        subject_id = api.post("/subjects", json=body).json()["id"]
-        calibration = json.loads((root / doc["calibration"]).read_text())
-        session_id = api.post(
-            "/sessions", json={"subject_id": subject_id, "calibration": calibration}
-        ).json()["id"]
-        trials = {}
-        for trial in doc["trials"]:
-            body = {"session_id": session_id, "name": trial["name"], "kind": trial["kind"]}
-            trials[trial["name"]] = api.post("/trials", json=body).json()["id"]
-            for camera, rel in trial["keypoints"].items():
-                with (root / rel).open("rb") as fh:
-                    url = f"/trials/{trials[trial['name']]}/uploads/{camera}"
-                    response = api.put(url, files={"file": (f"{camera}.npz", fh)})
-                    assert response.status_code == 201, response.text
-        runs = api.post(f"/sessions/{session_id}/process", json={"sync": {"method": "none"}})
-        assert runs.status_code == 202, runs.text
-        walk = next(r for r in runs.json()["data"] if r["trial_id"] == trials["walk"])
-    return trials["walk"], walk["id"]
 
 
 def test_a_moved_camera_is_named_at_the_top_of_the_trial_page(
@@ -56,7 +35,7 @@ def test_a_moved_camera_is_named_at_the_top_of_the_trial_page(
         duration_s=2.0,
         static_frames=150,
     )
-    trial_id, run_id = _upload_and_process(stack, root)
+    trial_id, run_id = process_keypoint_session(stack, root, {"sync": {"method": "none"}})["walk"]
     run = wait_run_status(stack, run_id, {"done", "failed"})
     assert run["status"] == "done", run
     sign_in(page, stack)

@@ -1,5 +1,5 @@
 """The run-overrides schema, generated from `pipeline.config.RunConfig`: one optional field per
-config field, nested as the config is, with the limits of `pipeline.config.LIMITS` (so the
+config field, nested as the config is, with the limits of `pipeline.config_limits.LIMITS` (so the
 OpenAPI schema shows the bounds the pipeline enforces). Left out: the default.
 
 A null value is the same as leaving the field out, except for the fields whose config takes

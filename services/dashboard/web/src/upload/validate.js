@@ -5,7 +5,7 @@
 export const HEIGHT_RANGE_M = [0.5, 2.5];
 export const MASS_RANGE_KG = [10, 300];
 /** Run-config limits by key path: the names and bounds of the API's RunOverrides schema
- * (generated from pipeline/config.py LIMITS; tests/dashboard/test_web_units.py holds them
+ * (generated from pipeline/config_limits.py LIMITS; tests/dashboard/test_web_units.py holds them
  * to the OpenAPI document). */
 export const RUN_LIMITS = {
   'filter.cutoff_hz': { gt: 0, le: 500, unit: 'Hz' },
