@@ -79,3 +79,19 @@ def cli_startup(session_dir: Path, repeats: int = 5) -> dict[str, float]:
         "process_work_starts": lambda: _until_work_s(["process", str(session_dir)]),
     }
     return {name: min(run() for _ in range(repeats)) for name, run in runs.items()}
+
+
+def process_wall(session_root: Path, out: Path, ik_workers: int) -> float:
+    """`markerflow process` on the session in a fresh process, start to exit (s)."""
+    command = [
+        str(Path(sys.executable).with_name("markerflow")),
+        "process",
+        str(session_root),
+        "-o",
+        str(out),
+        "--ik-workers",
+        str(ik_workers),
+    ]
+    start = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True, timeout=1800)
+    return time.perf_counter() - start

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import re
 import subprocess
+import time
 from pathlib import Path
 from typing import Any
 
@@ -135,12 +136,15 @@ def prepare_project(session: Session, root: Path, python: Path) -> Path:
 
 
 def run_pose2sim(python: Path, project: Path, timeout_s: float = 1800.0) -> dict[str, Any]:
-    """Each post-pose stage's seconds and ``total``; raises with Pose2Sim's output on failure."""
+    """Each post-pose stage's seconds, their ``total``, and ``wall_s``: the fresh process's
+    whole run (start-up and imports included, as a user runs it); raises with Pose2Sim's
+    output on failure."""
     for stale in ("pose-associated", "pose-3d", "kinematics"):
         path = project / stale
         if path.is_dir():
             for f in sorted(path.rglob("*"), reverse=True):
                 f.unlink() if f.is_file() else f.rmdir()
+    start = time.perf_counter()
     proc = subprocess.run(
         [str(python), "-c", _RUNNER % (_STAGES,)],
         cwd=project,
@@ -148,12 +152,13 @@ def run_pose2sim(python: Path, project: Path, timeout_s: float = 1800.0) -> dict
         text=True,
         timeout=timeout_s,
     )
+    wall = time.perf_counter() - start
     marks = [line for line in proc.stdout.splitlines() if line.startswith("SECONDS ")]
     if proc.returncode != 0 or not marks:
         tail = (proc.stdout + proc.stderr)[-3000:]
         raise RuntimeError(f"Pose2Sim failed (exit {proc.returncode}):\n{tail}")
     seconds = json.loads(marks[-1].removeprefix("SECONDS "))
-    return {**seconds, "total": sum(seconds.values())}
+    return {**seconds, "total": sum(seconds.values()), "wall_s": wall}
 
 
 def kinematics_mot(project: Path) -> Path:

@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.bystander import add_bystander
-from benchmarks.cli_startup import cli_startup
+from benchmarks.cli_startup import cli_startup, process_wall
 from benchmarks.parallel_capacity import parallel_cpu, parallel_ik_throughput, start_pool
 from pipeline.config import PoseChoice, RunConfig
 from pipeline.errors import StaticTrialError
@@ -273,6 +273,7 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
         _, pool_start = _timed(start_pool)
         load_start = os.getloadavg()
         mf_rows, p2s_rows, details, parallel, throughput = [], [], [], [], []
+        whole: list[float] = []
         pair_speedups: list[float] = []
         for i in range(config.repeats):
             say(f"repeat {i + 1}/{config.repeats}: markerflow")
@@ -287,6 +288,8 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
 
                 say(f"repeat {i + 1}/{config.repeats}: Pose2Sim")
                 p2s_rows.append(run_pose2sim(config.pose2sim_python, p2s_project))
+                say(f"repeat {i + 1}/{config.repeats}: markerflow process, a fresh process")
+                whole.append(process_wall(root, tmp / f"whole{i}", config.ik_workers))
         say("fixed costs: CLI start-up")
         startup = cli_startup(root)
         s = _median(mf_rows)
@@ -341,6 +344,12 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
             out["pose2sim_seconds_per_repeat"] = p2s_rows
             out["pose2sim_seconds"] = p["total"]
             out["speedup_vs_pose2sim"] = p["total"] / same_stages
+            # Whole commands, each a fresh process as a user runs it: Pose2Sim's post-pose
+            # run against `markerflow process` (pose read from the same keypoints).
+            out["process_wall_s"] = statistics.median(whole)
+            out["process_wall_per_repeat"] = whole
+            out["pose2sim_wall_s"] = p["wall_s"]
+            out["whole_speedup_vs_pose2sim"] = p["wall_s"] / statistics.median(whole)
         return out
     finally:
         if config.workdir is None:
@@ -381,6 +390,12 @@ def summary(result: dict[str, Any]) -> str:
         lines.append(
             f"Pose2Sim 0.10.49 (same stages): {result['pose2sim_seconds']:.2f} s; markerflow is "
             f"{result['speedup_vs_pose2sim']:.2f}x faster"
+        )
+        lines.append(
+            f"whole commands, fresh processes: Pose2Sim's post-pose run "
+            f"{result['pose2sim_wall_s']:.2f} s, markerflow process {result['process_wall_s']:.2f} "
+            f"s: {result['whole_speedup_vs_pose2sim']:.2f}x (load average "
+            f"{result['load_avg']['start'][0]:.1f})"
         )
     else:
         lines.append("Pose2Sim: not run (give --pose2sim-python)")
