@@ -93,5 +93,8 @@ def process_wall(session_root: Path, out: Path, ik_workers: int) -> float:
         str(ik_workers),
     ]
     start = time.perf_counter()
-    subprocess.run(command, check=True, capture_output=True, timeout=1800)
-    return time.perf_counter() - start
+    done = subprocess.run(command, capture_output=True, text=True, timeout=1800)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"markerflow process failed:\n{(done.stdout + done.stderr)[-3000:]}")
+    return wall

@@ -9,7 +9,7 @@ wherever both look.
 
 Each view's unit-norm DLT rows are formed once, as their normal matrices ``r r^T`` per frame
 and keypoint (:class:`DltView`); a lag only weights and adds two of them per point, and every
-lag asked for is solved at once by :func:`pipeline.sync.two_view.two_view_points` (the
+lag asked for is solved at once by :func:`pipeline.triangulation.dlt_normal.normal_points` (the
 batched SVD of the DLT, which cost most of the search, without a LAPACK call per point).
 """
 
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.camera import Camera
-from pipeline.sync.two_view import outer_sym4, two_view_points
 from pipeline.triangulation.dlt import dlt_rows
+from pipeline.triangulation.dlt_normal import normal_points, outer_sym4
 
 #: Points solved per batch, to bound memory on long scans.
 _CHUNK_POINTS = 200_000
@@ -33,8 +33,8 @@ class DltView:
     """One camera's keypoints ready for the DLT: ``uv`` ``(T, K, 2)`` undistorted px,
     ``weight`` ``(T, K)`` (the confidence; 0 where unseen or below the threshold), ``P``
     ``(3, 4)``, ``normal`` ``(10, T * K)`` per frame and keypoint the unique entries of
-    ``r1 r1^T + r2 r2^T`` of its two unit-norm DLT rows (:data:`pipeline.sync.two_view.SYM4`;
-    0 where unseen)."""
+    ``r1 r1^T + r2 r2^T`` of its two unit-norm DLT rows
+    (:data:`pipeline.triangulation.dlt_normal.SYM4`; 0 where unseen)."""
 
     uv: np.ndarray
     weight: np.ndarray
@@ -94,7 +94,7 @@ def reprojection_curve(
         a, b = np.concatenate([x[1] for x in batch]), np.concatenate([x[2] for x in batch])
         wa, wb = w_ref[a] ** 2, w_other[b] ** 2
         # The weighted DLT's A^T A: each view's rows scaled by its confidence.
-        X = two_view_points(
+        X = normal_points(
             np.take(ref.normal, a, axis=1) * wa + np.take(other.normal, b, axis=1) * wb
         )
         err = _view_error_px(X, ref, a) + _view_error_px(X, other, b)

@@ -18,6 +18,7 @@ import numpy as np
 
 from pipeline.camera import Camera
 from pipeline.errors import InputShapeError, TriangulationError
+from pipeline.triangulation.dlt_normal import normal_points, outer_sym4
 
 #: Two cameras closer than this see from one place: no depth can come from the pair.
 MIN_CAMERA_SPACING_M = 0.01
@@ -85,16 +86,15 @@ def dlt_rows(uv: np.ndarray, used: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 
 def solve_weighted_dlt(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """rows ``(N, C, 2, 4)``, weights ``(N, C)`` -> points ``(N, 3)`` (NaN if degenerate)."""
+    """rows ``(N, C, 2, 4)``, weights ``(N, C)`` -> points ``(N, 3)`` (NaN if degenerate): the
+    weighted DLT point, the SVD's to about 1e-12 (tests/pipeline/triangulation/test_dlt.py)."""
     n = rows.shape[0]
     if n == 0:  # nothing seen in two views (a camera that detected nobody)
         return np.empty((0, 3))
     A = (rows * weights[:, :, None, None]).reshape(n, -1, 4)
-    h = np.linalg.svd(A, full_matrices=False)[2][:, -1, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        X = h[:, :3] / h[:, 3:]
-    X[~np.all(np.isfinite(X), axis=1)] = np.nan
-    return X
+    # The smallest right singular vector of A is the smallest eigenvector of A^T A: solved
+    # for all points at once (pipeline.triangulation.dlt_normal), without a LAPACK call each.
+    return normal_points(np.ascontiguousarray(outer_sym4(A).T))
 
 
 def view_errors_px(X: np.ndarray, P: np.ndarray, uv: np.ndarray) -> np.ndarray:

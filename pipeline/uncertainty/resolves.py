@@ -1,7 +1,7 @@
 """The re-solves the uncertainty step runs: variants of a trial's triangulated views, each
 carried through triangulation, filtering and enhancement to the markers IK takes.
 
-Two kinds of variant, beside the ``baseline`` (all cameras, as triangulated):
+Three kinds of variant, beside the ``baseline`` (all cameras, as triangulated):
 
 - ``without:<camera>`` (3 or more cameras): that camera's views left out. The spread of these
   is the leave-one-out (jackknife) estimate of how much the answer rests on any one view.
@@ -14,6 +14,8 @@ Two kinds of variant, beside the ``baseline`` (all cameras, as triangulated):
   biased the answer; white noise, which the low-pass filter removes, hardly at all (measured
   on synthetic truth by `bench uncertainty`: this predicts a trial's error, resampling the
   residuals at other moments of the trial did not).
+- ``relabel`` (a camera pair whose labels jump in time, pipeline.uncertainty.labels): the
+  stretches between the jumps labelled the other way, which the pair's views cannot rule out.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from pipeline.filtering.butterworth import filter_trajectories
 from pipeline.markers import KEYPOINTS
 from pipeline.trajectories import MarkerTrajectories
 from pipeline.triangulation.dlt import triangulate
+from pipeline.uncertainty.labels import relabelled
 
 #: A resampled residual is scaled by sqrt(2C / (2C - 3)): a DLT point fitted to C views
 #: (2C equations, 3 unknowns) leaves residuals smaller than the views' own noise.
@@ -38,8 +41,8 @@ DLT_PARAMETERS = 3
 
 @dataclass(frozen=True)
 class Variant:
-    """``label``: "baseline", "without:<camera>" or "sample:<i>"; ``views``: ``(C', T, K, 3)``
-    of the cameras ``cameras`` (indices into the trial's)."""
+    """``label``: "baseline", "without:<camera>", "sample:<i>" or "relabel"; ``views``:
+    ``(C', T, K, 3)`` of the cameras ``cameras`` (indices into the trial's)."""
 
     label: str
     cameras: tuple[int, ...]
@@ -100,10 +103,17 @@ def _flipped(residual: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def variants(
-    views: np.ndarray, cameras: Sequence[Camera], fit: Residuals, samples: int, seed: int
+    views: np.ndarray,
+    cameras: Sequence[Camera],
+    fit: Residuals,
+    samples: int,
+    seed: int,
+    relabel: dict[int, list[tuple[int, int]]] | None = None,
 ) -> list[Variant]:
-    """The baseline, each leave-one-camera-out (3 or more cameras) and ``samples`` resampled
-    variants of ``(C, T, K, 3)`` views, resampled from ``fit``."""
+    """The baseline, each leave-one-camera-out (3 or more cameras), ``samples`` resampled
+    variants of ``(C, T, K, 3)`` views, resampled from ``fit``, and with ``relabel`` (per
+    camera index, stretches: :func:`pipeline.uncertainty.labels.pair_relabelling`) those
+    stretches mirrored."""
     C = views.shape[0]
     every = tuple(range(C))
     out = [Variant("baseline", every, views)]
@@ -118,6 +128,8 @@ def variants(
         ok = fit.seen[..., None] & np.isfinite(drawn)
         fresh[..., :2] = np.where(ok, drawn, views[..., :2])
         out.append(Variant(f"sample:{i}", every, fresh))
+    if relabel:
+        out.append(Variant("relabel", every, relabelled(views, relabel)))
     return out
 
 

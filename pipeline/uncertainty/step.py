@@ -41,6 +41,7 @@ from pipeline.uncertainty.intervals import (
     sigma_series,
     spread,
 )
+from pipeline.uncertainty.labels import pair_relabelling
 from pipeline.uncertainty.resolves import (
     interleaved,
     reprojection_residuals,
@@ -125,7 +126,12 @@ def step_uncertainty(
     if len(active) < len(names):
         views, cams = views[active], [cams[i] for i in active]
         fit = reprojection_residuals(views, cams, min_conf, threshold)
-    plan = variants(views, cams, fit, cfg.samples, cfg.seed)
+    # A pair's labels that jump in time could be either way round: re-solved the other way.
+    relabel = {}
+    if len(cams) == 2:
+        diagonal = max(float(np.hypot(*c.image_size)) for c in cams)
+        relabel = pair_relabelling(views, min_conf, fps, diagonal)
+    plan = variants(views, cams, fit, cfg.samples, cfg.seed, relabel)
     height_m = session.subject.height_m
     if height_m is None:  # the enhancement step's estimate
         height_m = float(json.loads(height_path(out).read_text())["height_m"])
@@ -168,6 +174,7 @@ def step_uncertainty(
         "camera_residual_px": _finite(residual_px),
         "camera_used_fraction": _finite(used),
         "few_view_stretches": few_runs,
+        "relabelled_stretches": {cams[c].name: runs for c, runs in relabel.items()},
         # The trial's flags (a camera, frames short of views); a wide DOF is no fault of the
         # trial's, and is named apart.
         "flags": flags,

@@ -127,3 +127,20 @@ def test_a_fit_puts_the_truth_inside_its_quantiles() -> None:
     cov = coverage(held_out)["all"]
     assert 0.62 < cov["coverage_68"] < 0.74 and 0.92 < cov["coverage_95"] < 0.975
     assert cov["bound95_over_rmse"] < 2.5
+
+
+def test_the_relabelled_variant_adds_its_whole_difference_to_the_spread() -> None:
+    base = np.zeros((4, 2))
+    samples = np.stack([base + 1.0, base - 1.0])
+    other = base.copy()
+    other[:2, 0] = 20.0  # half the frames labelled the other way move the first DOF by 20
+    labels = ["baseline", "sample:0", "sample:1", "relabel"]
+    s = spread(labels, np.concatenate([base[None], samples, other[None]]), DOFS)
+    np.testing.assert_allclose(s.relabelled_deg[:, 0], [20, 20, 0, 0])
+    np.testing.assert_allclose(s.per_dof(), [np.sqrt((401 + 401 + 1 + 1) / 4), 1.0])
+    out = intervals(s, _calibration(), 2)
+    assert out["knee_angle_r"]["relabelled_deg"] == pytest.approx(np.sqrt(200))
+    assert out["hip_flexion_r"]["relabelled_deg"] == 0.0
+    without = spread(labels[:3], np.concatenate([base[None], samples]), DOFS)
+    assert without.relabelled_deg is None
+    assert intervals(without, _calibration(), 2)["knee_angle_r"]["relabelled_deg"] == 0.0

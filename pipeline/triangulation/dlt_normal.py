@@ -1,9 +1,11 @@
-"""Two-view DLT points in bulk, for the lag search: the SVD's answer without a batched SVD.
+"""DLT points in bulk, for the triangulation and the lag search: the SVD's answer without a
+batched SVD.
 
-The weighted DLT point of a pair of views is the right singular vector of the smallest
-singular value of its ``(4, 4)`` system ``A``, i.e. the eigenvector of the smallest eigenvalue
-of ``M = A^T A``. A batched SVD costs a LAPACK call per point (most of the lag search's time);
-here every point is solved at once with elementwise array arithmetic:
+The weighted DLT point of a keypoint's views is the right singular vector of the smallest
+singular value of its ``(2C, 4)`` system ``A``, i.e. the eigenvector of the smallest eigenvalue
+of the ``4 x 4`` ``M = A^T A``. A batched SVD costs a LAPACK call per point (most of the lag
+search's time, and of subject selection's); here every point is solved at once with
+elementwise array arithmetic:
 
 - ``adj(M)`` (the adjugate, ``det(M) M^-1``) has the same eigenvectors, with that one
   dominant (``det / l1`` against ``det / l2``);
@@ -16,7 +18,7 @@ here every point is solved at once with elementwise array arithmetic:
 The eigenvector agrees with the SVD's to about 1e-12 (the sign aside, which cancels in
 ``X = h[:3] / h[3]``): the lag curve's medians agreed with the SVD's to 1e-12 of their value
 on the synthetic sessions and 5e-14 on the real sample, and every offset, status and count of
-lags evaluated was the same (tests/pipeline/sync/test_two_view.py holds it to 1e-9).
+lags evaluated was the same (tests/pipeline/triangulation/test_dlt_normal.py holds it to 1e-9).
 """
 
 from __future__ import annotations
@@ -123,7 +125,7 @@ def smallest_eigenvector(m: np.ndarray) -> np.ndarray:
     return out
 
 
-def two_view_points(m: np.ndarray) -> np.ndarray:
+def normal_points(m: np.ndarray) -> np.ndarray:
     """``(10, N)`` DLT normal matrices -> points ``(N, 3)`` (NaN where at infinity)."""
     h = smallest_eigenvector(m)
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -1,11 +1,11 @@
-"""The lag search's two-view solver gives the batched SVD's points and curve."""
+"""The bulk DLT solver (the triangulation's and the lag search's) gives the batched SVD's
+points and curve."""
 
 import numpy as np
 import pytest
 
 from pipeline.stage_configs import SyncConfig
 from pipeline.sync.lag_scan import dlt_view, paired_frames, reprojection_curve
-from pipeline.sync.two_view import SYM4, smallest_eigenvector, two_view_points
 from pipeline.synthetic.rig import trial_offsets
 from pipeline.triangulation.dlt import (
     dlt_rows,
@@ -13,6 +13,7 @@ from pipeline.triangulation.dlt import (
     solve_weighted_dlt,
     view_errors_px,
 )
+from pipeline.triangulation.dlt_normal import SYM4, normal_points, smallest_eigenvector
 from tests.pipeline.sync.test_calibrated import recorded
 
 
@@ -89,5 +90,32 @@ def test_points_are_the_svds_on_matched_views() -> None:
     m = views[0].normal[:, a] * w[:, 0] ** 2 + views[1].normal[:, a] * w[:, 1] ** 2
     uv = np.stack([v.uv.reshape(-1, 2)[a] for v in views], axis=1)
     P = np.stack([v.P for v in views])
-    ref = solve_weighted_dlt(dlt_rows(uv, np.ones(w.shape, dtype=bool), P), w)
-    np.testing.assert_allclose(two_view_points(m), ref, rtol=0, atol=1e-9)  # metres
+    ref = _svd_points(dlt_rows(uv, np.ones(w.shape, dtype=bool), P), w)
+    np.testing.assert_allclose(normal_points(m), ref, rtol=0, atol=1e-9)  # metres
+
+
+def _svd_points(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The weighted DLT by LAPACK's batched SVD: the reference the bulk solver must match."""
+    A = (rows * weights[:, :, None, None]).reshape(len(rows), -1, 4)
+    h = np.linalg.svd(A, full_matrices=False)[2][:, -1, :]
+    return h[:, :3] / h[:, 3:]
+
+
+@pytest.mark.parametrize("n_cams", [2, 3, 4])
+def test_the_triangulations_dlt_is_the_svds_for_any_number_of_views(n_cams: int) -> None:
+    """solve_weighted_dlt (every triangulation) on real-looking views: a synthetic walk seen
+    by 2-4 cameras with 2 px noise and uneven confidences, some views dropped."""
+    kps, cams = recorded("walk", 5, n_cams, (0,) * n_cams)
+    rng = np.random.default_rng(n_cams)
+    uv = np.stack(
+        [c.undistort_points(k[..., :2].reshape(-1, 2)) for k, c in zip(kps, cams, strict=True)],
+        axis=1,
+    )
+    uv = uv + rng.normal(0, 2.0, uv.shape)
+    conf = rng.uniform(0.3, 1.0, uv.shape[:2])
+    used = np.isfinite(uv).all(axis=2) & (rng.uniform(size=conf.shape) > 0.15)
+    keep = used.sum(axis=1) >= 2
+    P = np.stack([c.projection_matrix for c in cams])
+    rows = dlt_rows(uv[keep], used[keep], P)
+    w = np.where(used[keep], conf[keep], 0.0)
+    np.testing.assert_allclose(solve_weighted_dlt(rows, w), _svd_points(rows, w), rtol=0, atol=1e-9)
