@@ -46,8 +46,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from benchmarks.bystander import add_bystander
 from benchmarks.cli_startup import cli_startup, process_wall
+from benchmarks.demo_inputs import add_bystander, demo_session
 from benchmarks.parallel_capacity import parallel_cpu, parallel_ik_throughput, start_pool
 from pipeline.config import PoseChoice, RunConfig
 from pipeline.errors import StaticTrialError
@@ -86,31 +86,6 @@ class SpeedBenchConfig:
     multi_person: bool = False
     mass_kg: float = 70.0
     extra: dict[str, Any] = field(default_factory=dict)
-
-
-def demo_session(
-    keypoints_dir: Path, calibration: Path, out: Path, height_m: float, mass_kg: float
-) -> Path:
-    """A session.json over the Pose2Sim demo's BODY_25 keypoints (``camNN.npz``)."""
-    keypoints_dir, calibration = keypoints_dir.resolve(), calibration.resolve()
-    cams = sorted(p.stem for p in keypoints_dir.glob("cam[0-9][0-9].npz"))
-    if len(cams) < 2:
-        raise FileNotFoundError(f"no camNN.npz keypoints in {keypoints_dir}")
-    sources = {c: str(keypoints_dir / f"{c}.npz") for c in cams}
-    doc = {
-        "format": "markerflow-session",
-        "version": 1,
-        "subject": {"height_m": height_m, "mass_kg": mass_kg, "sex": None},
-        "calibration": str(calibration),
-        "sync": "none",  # Pose2Sim's Demo_SinglePerson is hardware-synced
-        "trials": [
-            {"name": "static", "kind": "static", "keypoints": sources},
-            {"name": "demo", "kind": "dynamic", "keypoints": sources},
-        ],
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "session.json").write_text(json.dumps(doc, indent=2))
-    return out
 
 
 def synthetic_session(out: Path, seed: int = 3) -> Path:
@@ -268,6 +243,18 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
             from benchmarks.pose2sim_run import prepare_project
 
             p2s_project = prepare_project(session, tmp / "pose2sim", config.pose2sim_python)
+            # As a user runs the recording: its one trial, no static trial (the demo has none;
+            # the model scales on the trial's stillest window), the whole command timed.
+            whole_root = root
+            if kind.startswith("pose2sim-demo"):
+                whole_root = demo_session(
+                    keypoints,
+                    config.calibration,
+                    tmp / "whole-session",
+                    config.height_m,
+                    config.mass_kg,
+                    static=False,
+                )
         # The IK processes' fork server imports OpenSim once per process (process() starts it
         # while pose and sync run); timed apart, so the IK timings are of a warm pool.
         _, pool_start = _timed(start_pool)
@@ -289,7 +276,7 @@ def run(config: SpeedBenchConfig, progress: Progress | None = None) -> dict[str,
                 say(f"repeat {i + 1}/{config.repeats}: Pose2Sim")
                 p2s_rows.append(run_pose2sim(config.pose2sim_python, p2s_project))
                 say(f"repeat {i + 1}/{config.repeats}: markerflow process, a fresh process")
-                whole.append(process_wall(root, tmp / f"whole{i}", config.ik_workers))
+                whole.append(process_wall(whole_root, tmp / f"whole{i}", config.ik_workers))
         say("fixed costs: CLI start-up")
         startup = cli_startup(root)
         s = _median(mf_rows)

@@ -159,15 +159,30 @@ def collect(
 
 #: The spread scales tried for each class of rig (0: the DOF's typical error alone).
 SPREAD_SCALES = (0.0, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
+#: The least spread scale of a class, whatever the synthetic fit prefers. Set from the real
+#: sample, not from truth: synthetic pairs err mostly by the error every re-solve shares, so
+#: their fit weighs the spread at 0.75 (a 95% bound 1.58x the RMSE; 1.99x at 1.5), but the
+#: real recording's pairs disagree far more between views than synthetic ones and, at 0.75,
+#: half of them had more than 20% of their DOFs farther from the 4-camera result than their
+#: own 95% bound (`bench consistency`, docs/uncertainty.md). 1.5 is the least on the grid that
+#: covers at least 80% of every pair's DOFs there.
+MIN_SPREAD_SCALE: dict[str, float] = {"pair": 1.5}
 
 
 def fit(rows: Sequence[dict[str, Any]], fitted_on: str) -> Calibration:
     """The calibration that makes the 95% bound tightest at 95% coverage on ``rows``: each
-    DOF's typical RMSE (its median over every row), then per class of rig the weight of the
-    measured spread (a grid) and the quantiles that set 1-sigma and the 95% bound."""
+    DOF's typical RMSE (its mean over every row), then per class of rig the weight of the
+    measured spread (a grid, from :data:`MIN_SPREAD_SCALE` up) and the quantiles that set
+    1-sigma and the 95% bound.
+
+    The mean, not the median: a DOF's error differs by motion (pelvis tilt is 13 deg off in a
+    squat, a few in a walk), and the median of such a mixture sits on whichever motion the
+    fitting subjects lean to. Fitted on two of four fitting seeds and checked on the other two
+    (four ways), 1-sigma covered 56-74% of the 3- and 4-camera rows with the median, 60-70%
+    with the mean."""
     good = [r for r in rows if "error" not in r]
     dofs = sorted({r["dof"] for r in good})
-    typical = {d: float(np.median([r["rmse_deg"] for r in good if r["dof"] == d])) for d in dofs}
+    typical = {d: float(np.mean([r["rmse_deg"] for r in good if r["dof"] == d])) for d in dofs}
     classes = {}
     for name in RIG_CLASSES:
         sel = [r for r in good if rig_class(r["cameras_re_solved"]) == name]
@@ -176,11 +191,12 @@ def fit(rows: Sequence[dict[str, Any]], fitted_on: str) -> Calibration:
         true = np.array([r["rmse_deg"] for r in sel])
         typ = np.array([typical[r["dof"]] for r in sel])
         measured = np.array([r["measured_deg"] for r in sel])
+        scales = [k for k in SPREAD_SCALES if k >= MIN_SPREAD_SCALE.get(name, 0.0)]
         sizes = []
-        for k in SPREAD_SCALES:
+        for k in scales:
             raw = np.hypot(typ, k * measured)
             sizes.append(float(np.quantile(true / raw, 0.95) * raw.mean() / true.mean()))
-        k = SPREAD_SCALES[int(np.argmin(sizes))]
+        k = scales[int(np.argmin(sizes))]
         ratio = true / np.hypot(typ, k * measured)
         classes[name] = ClassCalibration(
             spread_scale=k,

@@ -9,12 +9,16 @@ without a match the largest person is taken again.
 
 from __future__ import annotations
 
+import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.errors import InputShapeError
+
+_MAX_FLOAT = sys.float_info.max
 
 
 @dataclass(frozen=True)
@@ -80,30 +84,58 @@ def candidate_boxes(candidates: np.ndarray, config: TrackingConfig) -> np.ndarra
     )
 
 
+def _area(b: Sequence[float]) -> float:
+    """:func:`box_area` of one box, in Python floats (a track step's boxes are few: numpy's
+    per-call cost was most of subject selection's time)."""
+    w, h = b[2] - b[0], b[3] - b[1]
+    a = (w if not w < 0 else 0.0) * (h if not h < 0 else 0.0)  # NaN stays NaN, as np.clip
+    if a != a:
+        return 0.0
+    return min(a, _MAX_FLOAT)  # np.nan_to_num's inf
+
+
+def _iou(box: Sequence[float], area: float, other: Sequence[float], other_area: float) -> float:
+    """:func:`iou` of two finite boxes with their areas."""
+    w = min(box[2], other[2]) - max(box[0], other[0])
+    h = min(box[3], other[3]) - max(box[1], other[1])
+    inter = (w if w > 0 else 0.0) * (h if h > 0 else 0.0)
+    union = area + other_area - inter
+    return inter / max(union, 1e-12) if union > 0 else 0.0
+
+
 def track_step(
     state: TrackState, boxes: np.ndarray, config: TrackingConfig = TrackingConfig()
 ) -> tuple[int, TrackState]:
     """One frame: ``(N, 4)`` candidate boxes -> the subject's index (-1: none) and next state."""
-    valid = np.isfinite(boxes).all(axis=1) & (box_area(boxes) > 0)
+    rows = np.asarray(boxes, dtype=float).reshape(-1, 4).tolist()
+    finite = [all(math.isfinite(v) for v in b) for b in rows]
+    areas = [_area(b) for b in rows]
+    valid = [f and a > 0 for f, a in zip(finite, areas, strict=True)]
     if state.box is None or state.lost >= config.max_lost_frames:
-        if not np.any(valid):
+        if not any(valid):
             return -1, TrackState(None, None, 0)
-        best = int(np.argmax(np.where(valid, box_area(boxes), -1.0)))
-        return best, TrackState(boxes[best].copy(), np.zeros(4), 0)
+        best = max(range(len(rows)), key=lambda i: areas[i] if valid[i] else -1.0)
+        return best, TrackState(np.array(rows[best]), np.zeros(4), 0)
     steps = state.lost + 1
     velocity = state.velocity if state.velocity is not None else np.zeros(4)
-    predicted = state.box + velocity * steps
-    if not np.any(valid):
+    if not any(valid):
         return -1, TrackState(state.box, velocity, state.lost + 1)
-    overlap = np.where(valid, iou(predicted, np.nan_to_num(boxes)), 0.0)
-    ratio = box_area(np.nan_to_num(boxes)) / max(box_area(predicted[None])[0], 1e-12)
-    score = overlap - config.size_weight * np.abs(np.log(np.maximum(ratio, 1e-12)))
-    score = np.where(overlap >= config.min_iou, score, -np.inf)
-    if not np.isfinite(score).any():
+    predicted = (state.box + velocity * steps).tolist()
+    predicted_area = _area(predicted)
+    score = [-math.inf] * len(rows)
+    for i, b in enumerate(rows):
+        overlap = _iou(predicted, predicted_area, b, areas[i]) if valid[i] else 0.0
+        if overlap < config.min_iou:
+            continue
+        # An invalid box is scored as np.nan_to_num made it: zeros where it was not finite.
+        area = areas[i] if finite[i] else _area([v if math.isfinite(v) else 0.0 for v in b])
+        ratio = area / max(predicted_area, 1e-12)
+        score[i] = overlap - config.size_weight * abs(math.log(max(ratio, 1e-12)))
+    if not any(math.isfinite(v) for v in score):
         return -1, TrackState(state.box, velocity, state.lost + 1)
-    best = int(np.argmax(score))
-    new_velocity = 0.5 * velocity + 0.5 * (boxes[best] - state.box) / steps
-    return best, TrackState(boxes[best].copy(), new_velocity, 0)
+    best = max(range(len(rows)), key=score.__getitem__)  # the first of equals, as np.argmax
+    new_velocity = 0.5 * velocity + 0.5 * (np.array(rows[best]) - state.box) / steps
+    return best, TrackState(np.array(rows[best]), new_velocity, 0)
 
 
 def select_subject(

@@ -103,20 +103,21 @@ def shipped_calibration() -> Calibration:
 @dataclass(frozen=True)
 class Spread:
     """Per DOF and frame of the subset, in degrees: the jackknife and the resampled standard
-    deviations and the relabelled variant's difference (0 where a kind of variant was not
-    run), and each left-out camera's RMS effect over the DOFs."""
+    deviations and the alternatives' RMS difference (the relabelled pair, the rig with the
+    cameras the re-solves left out: one answer each, not samples; None where none was run),
+    and each left-out camera's RMS effect over the DOFs."""
 
     dofs: tuple[str, ...]
     loo_deg: np.ndarray  # (F, D)
     resampled_deg: np.ndarray  # (F, D)
     camera_effect_deg: dict[str, float]
-    relabelled_deg: np.ndarray | None = None  # (F, D)
+    alternatives_deg: np.ndarray | None = None  # (F, D)
 
     @property
     def measured_deg(self) -> np.ndarray:
         """``(F, D)`` the combined per-frame spread."""
         both = np.hypot(self.loo_deg, self.resampled_deg)
-        return both if self.relabelled_deg is None else np.hypot(both, self.relabelled_deg)
+        return both if self.alternatives_deg is None else np.hypot(both, self.alternatives_deg)
 
     def per_dof(self) -> np.ndarray:
         """``(D,)`` RMS over frames of the combined spread."""
@@ -143,10 +144,10 @@ def spread(labels: Sequence[str], angles: np.ndarray, dofs: tuple[str, ...]) -> 
         for i in loo:
             effect[labels[i].removeprefix("without:")] = float(np.sqrt(np.nanmean(diffs[i] ** 2)))
     res_sd = np.sqrt(np.nanmean(diffs[res] ** 2, axis=0)) if res else zeros
-    # The other labelling is one alternative, not a sample: its whole difference counts.
-    rel = [i for i, name in enumerate(labels) if name == "relabel"]
-    rel_d = np.sqrt(np.nanmean(diffs[rel] ** 2, axis=0)) if rel else None
-    return Spread(dofs, loo_sd, res_sd, effect, rel_d)
+    # An alternative is one other answer, not a sample: its whole difference counts.
+    alt = [i for i, name in enumerate(labels) if name == "relabel" or name.startswith("with:")]
+    alt_d = np.sqrt(np.nanmean(diffs[alt] ** 2, axis=0)) if alt else None
+    return Spread(dofs, loo_sd, res_sd, effect, alt_d)
 
 
 def intervals(s: Spread, calibration: Calibration, n_cameras: int) -> dict[str, dict[str, float]]:
@@ -156,9 +157,9 @@ def intervals(s: Spread, calibration: Calibration, n_cameras: int) -> dict[str, 
     measured = s.per_dof()
     loo = np.sqrt(np.nanmean(s.loo_deg**2, axis=0))
     res = np.sqrt(np.nanmean(s.resampled_deg**2, axis=0))
-    rel = np.zeros_like(res)
-    if s.relabelled_deg is not None:
-        rel = np.sqrt(np.nanmean(s.relabelled_deg**2, axis=0))
+    alt = np.zeros_like(res)
+    if s.alternatives_deg is not None:
+        alt = np.sqrt(np.nanmean(s.alternatives_deg**2, axis=0))
     per_sigma = calibration.bound95_per_sigma(n_cameras)
     for j, dof in enumerate(s.dofs):
         sigma = float(calibration.sigma(dof, measured[j], n_cameras))
@@ -168,7 +169,7 @@ def intervals(s: Spread, calibration: Calibration, n_cameras: int) -> dict[str, 
             "measured_deg": float(measured[j]),
             "leave_one_out_deg": float(loo[j]),
             "resampled_deg": float(res[j]),
-            "relabelled_deg": float(rel[j]),
+            "alternatives_deg": float(alt[j]),
         }
     return out
 

@@ -43,6 +43,7 @@ from pipeline.uncertainty.intervals import (
 )
 from pipeline.uncertainty.labels import pair_relabelling
 from pipeline.uncertainty.resolves import (
+    Variant,
     interleaved,
     reprojection_residuals,
     variant_markers,
@@ -123,6 +124,9 @@ def step_uncertainty(
     active = [i for i, n in enumerate(names) if used[n] >= MIN_USED_FRACTION]
     if len(active) < 2:
         active = list(range(len(names)))
+    dropped = "+".join(n for i, n in enumerate(names) if i not in active)
+    every = Variant(f"with:{dropped}", tuple(range(len(names))), views)
+    every_cams = cams
     if len(active) < len(names):
         views, cams = views[active], [cams[i] for i in active]
         fit = reprojection_residuals(views, cams, min_conf, threshold)
@@ -138,15 +142,21 @@ def step_uncertainty(
     layout = pose_layout(out, trial, names)  # the run's, from all its cameras
     body = (height_m, session.subject.mass_kg)
     per_variant = [variant_markers(v, cams, fps, threshold, config, body, layout) for v in plan]
+    labels = [v.label for v in plan]
+    if len(active) < len(names):
+        # ...but the run's result took the views of it that agreed: how far they moved it is
+        # an answer the re-solves must count (a camera 3 deg off left some that mattered).
+        labels.append(every.label)
+        per_variant.append(variant_markers(every, every_cams, fps, threshold, config, body, layout))
     ok = np.logical_and.reduce([_anatomical_ok(m) for m in per_variant])
     own_frames = read_mot(tdir / "kinematics.mot").values.shape[0]
-    frames = _subset(ok, len(plan), own_frames, cfg.ik_budget)
+    frames = _subset(ok, len(per_variant), own_frames, cfg.ik_budget)
     resolve_s = time.perf_counter() - start
     angles, dofs, ik_s = _solve(
         model or scaled_model_path(out), per_variant, frames, tdir / "uncertainty_ik", config
     )
     calibration = shipped_calibration()
-    s = spread([v.label for v in plan], angles, dofs)
+    s = spread(labels, angles, dofs)
     per_dof = intervals(s, calibration, len(cams))
     poor = [d for d, v in per_dof.items() if v["sigma_deg"] > cfg.poorly_observed_deg]
     for d in per_dof:
@@ -158,9 +168,9 @@ def step_uncertainty(
         "mode": cfg.mode,
         "cameras": len(names),
         "cameras_re_solved": [names[i] for i in active],
-        "variants": [v.label for v in plan],
+        "variants": labels,
         "frames_solved": int(len(frames)),
-        "ik_frames": int(len(frames) * len(plan)),
+        "ik_frames": int(len(frames) * len(per_variant)),
         "ik_frames_of_trial": int(own_frames),
         "seconds_resolve": resolve_s,
         "seconds_ik": ik_s,

@@ -125,7 +125,7 @@ def test_bench_speed_runs_ik_side_by_side_on_a_synthetic_session(tmp_path: Path)
 def test_add_bystander_puts_a_second_person_beside_the_subject(tmp_path: Path) -> None:
     from dataclasses import replace
 
-    from benchmarks.bystander import add_bystander
+    from benchmarks.demo_inputs import add_bystander
     from pipeline.camera import save_cameras
     from pipeline.synthetic.rig import virtual_rig
     from pipeline.synthetic.trials import synthesize_trial

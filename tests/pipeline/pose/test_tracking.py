@@ -2,7 +2,15 @@ import numpy as np
 import pytest
 
 from pipeline.errors import InputShapeError
-from pipeline.pose.tracking import TrackingConfig, boxes_from_keypoints, iou, select_subject
+from pipeline.pose.tracking import (
+    TrackingConfig,
+    TrackState,
+    box_area,
+    boxes_from_keypoints,
+    iou,
+    select_subject,
+    track_step,
+)
 
 
 def box(cx: float, cy: float, w: float, h: float) -> list[float]:
@@ -80,3 +88,55 @@ def test_iou_and_bad_shapes() -> None:
     np.testing.assert_allclose(iou(np.array([0, 0, 2, 2.0]), np.array([[1, 1, 3, 3.0]])), [1 / 7])
     with pytest.raises(InputShapeError):
         select_subject([np.zeros((2, 5))])
+
+
+def _reference_step(state: TrackState, boxes: np.ndarray, config: TrackingConfig):
+    """track_step as it was written in numpy (before its Python-float rewrite): the
+    reference the faster one must match, choice for choice."""
+    valid = np.isfinite(boxes).all(axis=1) & (box_area(boxes) > 0)
+    if state.box is None or state.lost >= config.max_lost_frames:
+        if not np.any(valid):
+            return -1, TrackState(None, None, 0)
+        best = int(np.argmax(np.where(valid, box_area(boxes), -1.0)))
+        return best, TrackState(boxes[best].copy(), np.zeros(4), 0)
+    steps = state.lost + 1
+    velocity = state.velocity if state.velocity is not None else np.zeros(4)
+    predicted = state.box + velocity * steps
+    if not np.any(valid):
+        return -1, TrackState(state.box, velocity, state.lost + 1)
+    overlap = np.where(valid, iou(predicted, np.nan_to_num(boxes)), 0.0)
+    ratio = box_area(np.nan_to_num(boxes)) / max(box_area(predicted[None])[0], 1e-12)
+    score = overlap - config.size_weight * np.abs(np.log(np.maximum(ratio, 1e-12)))
+    score = np.where(overlap >= config.min_iou, score, -np.inf)
+    if not np.isfinite(score).any():
+        return -1, TrackState(state.box, velocity, state.lost + 1)
+    best = int(np.argmax(score))
+    new_velocity = 0.5 * velocity + 0.5 * (boxes[best] - state.box) / steps
+    return best, TrackState(boxes[best].copy(), new_velocity, 0)
+
+
+@pytest.mark.parametrize("min_iou", [0.1, 0.0])
+def test_track_step_makes_the_numpy_references_choices(min_iou: float) -> None:
+    """2000 frames of 0-3 drifting, crossing, vanishing people (NaN and empty boxes among
+    them): the same index, box and velocity every frame as the numpy reference."""
+    rng = np.random.default_rng(7)
+    config = TrackingConfig(min_iou=min_iou)
+    centres = rng.uniform(100, 900, (3, 2))
+    ours, ref = TrackState(), TrackState()
+    for t in range(2000):
+        centres += rng.normal(0, 8, centres.shape)
+        n = int(rng.integers(0, 4))
+        size = rng.uniform(20, 200, (n, 2))
+        boxes = np.hstack([centres[:n] - size, centres[:n] + size])
+        if n and rng.uniform() < 0.1:
+            boxes[rng.integers(n)] = np.nan
+        if n and rng.uniform() < 0.05:
+            boxes[rng.integers(n), 2:] = boxes[rng.integers(n), :2]  # an empty box
+        a, ours = track_step(ours, boxes, config)
+        b, ref = _reference_step(ref, boxes, config)
+        assert a == b, t
+        for x, y in ((ours.box, ref.box), (ours.velocity, ref.velocity)):
+            assert (x is None) == (y is None), t
+            if x is not None:
+                np.testing.assert_array_equal(x, y)
+        assert ours.lost == ref.lost

@@ -119,7 +119,7 @@ def test_a_fit_puts_the_truth_inside_its_quantiles() -> None:
             )
         return out
 
-    cal = fit(rows(400), "test")
+    cal = fit(rows(1000), "test")  # enough rows to place the 95% quantile within a point
     held_out = rows(2000)
     for r in held_out:
         r["sigma_deg"] = float(cal.sigma(r["dof"], r["measured_deg"], r["cameras"]))
@@ -136,11 +136,11 @@ def test_the_relabelled_variant_adds_its_whole_difference_to_the_spread() -> Non
     other[:2, 0] = 20.0  # half the frames labelled the other way move the first DOF by 20
     labels = ["baseline", "sample:0", "sample:1", "relabel"]
     s = spread(labels, np.concatenate([base[None], samples, other[None]]), DOFS)
-    np.testing.assert_allclose(s.relabelled_deg[:, 0], [20, 20, 0, 0])
+    np.testing.assert_allclose(s.alternatives_deg[:, 0], [20, 20, 0, 0])
     np.testing.assert_allclose(s.per_dof(), [np.sqrt((401 + 401 + 1 + 1) / 4), 1.0])
     out = intervals(s, _calibration(), 2)
-    assert out["knee_angle_r"]["relabelled_deg"] == pytest.approx(np.sqrt(200))
-    assert out["hip_flexion_r"]["relabelled_deg"] == 0.0
+    assert out["knee_angle_r"]["alternatives_deg"] == pytest.approx(np.sqrt(200))
+    assert out["hip_flexion_r"]["alternatives_deg"] == 0.0
     without = spread(labels[:3], np.concatenate([base[None], samples]), DOFS)
-    assert without.relabelled_deg is None
-    assert intervals(without, _calibration(), 2)["knee_angle_r"]["relabelled_deg"] == 0.0
+    assert without.alternatives_deg is None
+    assert intervals(without, _calibration(), 2)["knee_angle_r"]["alternatives_deg"] == 0.0

@@ -67,6 +67,8 @@ def test_a_clean_rig_is_trusted_and_a_camera_on_a_bystander_is_named(tmp_path: P
     assert [f["camera"] for f in unc["flags"] if f["reason"] == "camera"] == ["cam2"], unc["flags"]
     assert unc["camera_used_fraction"]["cam2"] < 0.5
     assert "cam2" not in unc["cameras_re_solved"]
+    # The run's result kept the views of cam2 that agreed: the rig with them is re-solved too.
+    assert unc["variants"][-1] == "with:cam2"
 
 
 def test_with_the_step_off_nothing_is_re_solved(tmp_path: Path) -> None:

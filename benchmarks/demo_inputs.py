@@ -1,7 +1,9 @@
-"""A second person in the real sample's keypoints, for bench speed's multi-person input."""
+"""bench speed's inputs from the real sample's keypoints: its session, and a second person in
+some of its views (the multi-person input)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 #: add_bystander's second person: per camera index, where its keypoints come from (the
@@ -51,4 +53,35 @@ def add_bystander(keypoints_dir: Path, calibration: Path, out: Path) -> Path:
                 people[frames] = people[frames, ::-1]
         extra = {} if fps[c] is None else {"fps": fps[c]}
         np.savez(out / path.name, keypoints=people, layout=np.str_(layouts[c]), **extra)
+    return out
+
+
+def demo_session(
+    keypoints_dir: Path,
+    calibration: Path,
+    out: Path,
+    height_m: float,
+    mass_kg: float,
+    static: bool = True,
+) -> Path:
+    """A session.json over the Pose2Sim demo's BODY_25 keypoints (``camNN.npz``); with
+    ``static``, its trial also as the static one (the steps' timings scale on it)."""
+    keypoints_dir, calibration = keypoints_dir.resolve(), calibration.resolve()
+    cams = sorted(p.stem for p in keypoints_dir.glob("cam[0-9][0-9].npz"))
+    if len(cams) < 2:
+        raise FileNotFoundError(f"no camNN.npz keypoints in {keypoints_dir}")
+    sources = {c: str(keypoints_dir / f"{c}.npz") for c in cams}
+    doc = {
+        "format": "markerflow-session",
+        "version": 1,
+        "subject": {"height_m": height_m, "mass_kg": mass_kg, "sex": None},
+        "calibration": str(calibration),
+        "sync": "none",  # Pose2Sim's Demo_SinglePerson is hardware-synced
+        "trials": [
+            *([{"name": "static", "kind": "static", "keypoints": sources}] if static else []),
+            {"name": "demo", "kind": "dynamic", "keypoints": sources},
+        ],
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "session.json").write_text(json.dumps(doc, indent=2))
     return out
