@@ -19,7 +19,6 @@ from collections.abc import Callable, Sequence
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix, csr_matrix
 
 from pipeline.camera import Camera
@@ -220,6 +219,10 @@ def solve(
 ) -> np.ndarray:
     """Two passes of robust bundle adjustment (the module docstring) from the calibration and
     ``points`` ``(N, 3)`` -> the camera parameters."""
+    # Here, not on top: scipy.optimize costs every `process` 0.2 s, and refinement is off
+    # by default.
+    from scipy.optimize import least_squares
+
     residuals, jacobian = objective(problem, cam_idx, pt_idx, obs, len(points), prior)
     x = np.r_[problem.initial(), points.ravel()]
     for scale in (WIDE_LOSS * loss_px, loss_px):
