@@ -165,9 +165,11 @@ def merged(
         return flags
     out = {k: dict(v) if isinstance(v, dict) else v for k, v in doc.items()}
     for section, values in flags.items():
-        keep = section in given or (section == "sync" and "method" not in out.get(section, {}))
-        if keep and isinstance(out.setdefault(section, {}), dict):
-            out[section].update(values)
+        current = out.setdefault(section, {})
+        if not isinstance(current, dict):
+            continue  # RunConfig.from_dict says what is wrong with the file's section
+        if section in given or (section == "sync" and "method" not in current):
+            current.update(values)
     return out
 
 

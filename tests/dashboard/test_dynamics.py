@@ -184,6 +184,8 @@ def test_a_failed_dynamics_step_is_named_and_the_kinematics_stay(
     # The kinematics are shown as for a done run: the joint angles and the 3D view.
     page.wait_for_selector("#angles [data-plot=knee_angle] path.trace", timeout=UI_TIMEOUT_MS)
     assert page.locator("#viewer canvas").count() == 1
+    # The downloads panel is drawn after the plots: wait for it rather than race it.
+    page.wait_for_selector("button[data-download=kinematics_mot]", timeout=UI_TIMEOUT_MS)
     assert page.locator("button[data-download=kinematics_mot]").count() == 1
     page.screenshot(path=artifacts_dir / "dynamics-failed.png", full_page=True)
     assert not script_errors(page), script_errors(page)

@@ -7,10 +7,12 @@ import json
 import pytest
 from sqlalchemy import select, update
 
+from pipeline.config import RunConfig
 from pipeline.enhancement.choice import default_enhancer
 from pipeline.io.mot import read_mot
 from pipeline.metrics import kinematic_error
 from pipeline.report import read_report
+from pipeline.run.steps import configured_steps
 from services.db import runs
 from services.db.engine import session_scope
 from services.db.enums import (
@@ -115,7 +117,9 @@ def test_session_canvas_runs_every_step(sqlite_stack: Stack, processed: scene.Se
         assert run.started_at is not None and run.finished_at is not None
         assert _trial(sqlite_stack.url, ids.trial_id).status == TrialStatus.DONE
         steps = _steps(sqlite_stack.url, ids.run_id)
-        assert set(steps) == set(StepName)
+        # Every step of its config (dynamics is off in the scene's settings: no such step).
+        configured = configured_steps(RunConfig.from_dict(scene.SETTINGS))
+        assert set(steps) == {StepName(n) for n in configured} and StepName.DYNAMICS not in steps
         for step in steps.values():
             assert step.status == StepStatus.DONE and step.progress_pct == 100.0
             assert step.attempts <= 1 and step.seconds is not None
