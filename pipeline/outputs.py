@@ -7,6 +7,7 @@ Per trial, under ``OUT/<trial>/``: ``pose/<camera>.npz`` (2D keypoints), ``keypo
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,6 +29,14 @@ def model_dir(out: Path) -> Path:
 def height_path(out: Path) -> Path:
     """The subject's estimated height, when the session gives none."""
     return model_dir(out) / "subject_height.json"
+
+
+def subject_height_m(out: Path, given_m: float | None) -> float:
+    """The session's height, else the one its first enhancement step estimated (the file at
+    :func:`height_path`): what scaling, uncertainty and dynamics take."""
+    if given_m is not None:
+        return given_m
+    return float(json.loads(height_path(out).read_text())["height_m"])
 
 
 def scaled_model_path(out: Path) -> Path:

@@ -11,7 +11,7 @@ from typing import Any
 
 from pipeline.config import RunConfig
 from pipeline.dynamics.estimate import estimate_dynamics
-from pipeline.outputs import height_path, scaled_model_path, trial_dir
+from pipeline.outputs import scaled_model_path, subject_height_m, trial_dir
 from pipeline.session import Session, TrialSpec
 
 #: The files' stem in the trial's folder (the ExternalLoads XML names its .mot by this name).
@@ -26,9 +26,7 @@ def step_dynamics(
     ``dynamics_moments.sto``, ``dynamics_id.sto`` and ``dynamics.json``; DynamicsError (the
     step fails, the kinematics stay) when the solve does not converge."""
     tdir = trial_dir(out, trial)
-    height_m = session.subject.height_m
-    if height_m is None:  # the enhancement step's estimate
-        height_m = float(json.loads(height_path(out).read_text())["height_m"])
+    height_m = subject_height_m(out, session.subject.height_m)
     result = estimate_dynamics(
         model or scaled_model_path(out),
         tdir / "kinematics.mot",

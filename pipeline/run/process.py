@@ -9,7 +9,6 @@ in which order, is the table in `pipeline.run.steps`; the pose step is `pipeline
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -33,7 +32,14 @@ from pipeline.markers import ANATOMICAL_MARKERS, KEYPOINTS
 from pipeline.opensim.body_transforms import BODIES_FILE, body_transforms, write_body_transforms
 from pipeline.opensim.ik_chunks import run_ik_chunked
 from pipeline.opensim.scaling_source import scale_on_sources, scaling_sources
-from pipeline.outputs import height_path, model_dir, pose_layout, scaled_model_path, trial_dir
+from pipeline.outputs import (
+    height_path,
+    model_dir,
+    pose_layout,
+    scaled_model_path,
+    subject_height_m,
+    trial_dir,
+)
 from pipeline.parallel import process_pool, warm_up
 from pipeline.pose.keypoint_files import read_keypoints_npz
 from pipeline.report import report_versions, trial_report
@@ -183,9 +189,7 @@ def step_scaling(
         None if static is None else trial_dir(out, static) / "markers.trc", trials
     )
     s = session.subject
-    height_m = s.height_m
-    if height_m is None:  # estimated by the first processed trial's enhancement step
-        height_m = float(json.loads(height_path(out).read_text())["height_m"])
+    height_m = subject_height_m(out, s.height_m)  # given, or the first trial's estimate
     cfg = (config or RunConfig()).scaling
     scaled = scale_on_sources(sources, height_m, s.mass_kg, model_dir(out), "lstm", cfg)
     res = scaled.result

@@ -11,7 +11,6 @@ report.
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from pathlib import Path
@@ -25,7 +24,7 @@ from pipeline.io.atomic import write_json_atomic
 from pipeline.io.mot import read_mot
 from pipeline.markers import ANATOMICAL_MARKERS, ROTATIONAL_DOFS
 from pipeline.opensim.ik_chunks import run_ik_chunked
-from pipeline.outputs import height_path, pose_layout, scaled_model_path, trial_dir
+from pipeline.outputs import pose_layout, scaled_model_path, subject_height_m, trial_dir
 from pipeline.session import Session, TrialSpec
 from pipeline.trajectories import MarkerTrajectories
 from pipeline.uncertainty.flags import (
@@ -136,9 +135,7 @@ def step_uncertainty(
         diagonal = max(float(np.hypot(*c.image_size)) for c in cams)
         relabel = pair_relabelling(views, min_conf, fps, diagonal)
     plan = variants(views, cams, fit, cfg.samples, cfg.seed, relabel)
-    height_m = session.subject.height_m
-    if height_m is None:  # the enhancement step's estimate
-        height_m = float(json.loads(height_path(out).read_text())["height_m"])
+    height_m = subject_height_m(out, session.subject.height_m)
     layout = pose_layout(out, trial, names)  # the run's, from all its cameras
     body = (height_m, session.subject.mass_kg)
     per_variant = [variant_markers(v, cams, fps, threshold, config, body, layout) for v in plan]
